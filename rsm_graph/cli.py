@@ -1,0 +1,87 @@
+"""`rsm-graph` command line. Each sub-command lives in ``rsm_graph/commands/<name>.py`` and provides
+``HELP`` (one line), ``add_arguments(parser)`` and ``main(args) -> int``. Heavy imports happen inside
+``main`` so that ``rsm-graph --help`` stays instant.
+
+Errors the user can fix (:class:`rsm_graph.errors.RsmError`, or a ValueError from the library) are
+printed as one line on stderr with a non-zero exit; Ctrl-C exits 130 without a traceback. Set
+``RSM_GRAPH_DEBUG=1`` to see tracebacks.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+# command name → module under rsm_graph.commands (the order is the order shown in --help)
+COMMANDS = {
+    "demo": "demo",
+    "run": "run",
+    "eval": "eval",
+    "info": "info",
+    "export-odometry": "export_odometry",
+    "map": "map",
+    "simulate": "simulate",
+    "compare-kernels": "compare_kernels",
+    "sweep": "sweep",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="rsm-graph",
+        description="Robust 2D LiDAR scan matching and GTSAM pose-graph SLAM: scan logs (CARMEN, ROS bags) "
+                    "in, trajectories, pose graphs and occupancy maps out.",
+        epilog="Run 'rsm-graph COMMAND --help' for a command's options.")
+    parser.add_argument("--version", action="version", version=f"rsm-graph {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module_name in COMMANDS.items():
+        try:
+            module = importlib.import_module(f"rsm_graph.commands.{module_name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"rsm_graph.commands.{module_name}":
+                continue
+            raise
+        p = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
+                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        module.add_arguments(p)
+        p.set_defaults(_main=module.main)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .errors import RsmError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_main", None):
+        parser.print_help()
+        return 2
+    debug = os.environ.get("RSM_GRAPH_DEBUG")
+    try:
+        return int(args._main(args) or 0)
+    except KeyboardInterrupt:
+        print("rsm-graph: interrupted; no partial outputs were left behind", file=sys.stderr)
+        return 130
+    except (RsmError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        if debug:
+            raise
+        code = getattr(exc, "exit_code", 2)
+        if isinstance(exc, OSError) and exc.filename:
+            msg = f"{exc.filename}: {exc.strerror}"
+        else:
+            msg = str(exc)
+        print(f"rsm-graph {args.command}: error: {msg}", file=sys.stderr)
+        return code
+    except Exception as exc:  # an internal bug: still one line, but say how to get the details
+        if debug:
+            raise
+        print(f"rsm-graph {args.command}: internal error: {type(exc).__name__}: {exc} "
+              f"(set RSM_GRAPH_DEBUG=1 for a traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

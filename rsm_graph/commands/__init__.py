@@ -1,0 +1,1 @@
+"""One module per `rsm-graph` sub-command (see rsm_graph/cli.py for the contract)."""

@@ -1,0 +1,29 @@
+"""User-facing errors.
+
+Anything a user can cause (a bad file, a bad config value, a log too short to process) raises
+:class:`RsmError`. The CLI prints its message as one line on stderr and exits non-zero; it never shows a
+traceback for these. Library callers can catch it like any other exception.
+"""
+from __future__ import annotations
+
+
+class RsmError(Exception):
+    """An error caused by the input or the configuration; the message is shown to the user as is."""
+
+    exit_code = 2
+
+
+class InputError(RsmError, ValueError):
+    """A malformed input file. The message names the file and, where known, the line or message index."""
+
+    def __init__(self, path, message: str, line: int | None = None, what: str = "line"):
+        self.path = str(path)
+        self.line = line
+        self.reason = message
+        where = f"{self.path}:{line}" if line is not None and what == "line" else (
+            f"{self.path} ({what} {line})" if line is not None else self.path)
+        super().__init__(f"{where}: {message}")
+
+
+class ConfigError(RsmError, ValueError):
+    """An invalid configuration: unknown key, wrong type or out-of-range value."""

@@ -1,0 +1,112 @@
+"""SE(2) conventions, as small pure NumPy functions.
+
+A pose is ``(x, y, theta)``; ``a_T_b`` maps points from frame b into frame a: ``q_a = R(theta) p_b + t``.
+Composition is ``a_T_c = compose(a_T_b, b_T_c)``; the relative pose of b seen from a is
+``between(w_T_a, w_T_b) = inverse(w_T_a) ∘ w_T_b`` (GTSAM's ``Pose2.between``, the measurement of a
+``BetweenFactorPose2(a, b, ...)``). Tangent vectors and covariances use GTSAM's Pose2 order (x, y, θ),
+with increments applied on the right: ``T ← T ∘ Exp(ξ)`` (GTSAM's ``retract``).
+
+Every function accepts a single pose (3,) or a stack (N, 3) and angles are always wrapped to (-π, π].
+"""
+from __future__ import annotations
+
+import numpy as np
+
+_TWO_PI = 2.0 * np.pi
+
+
+def wrap_angle(a):
+    """Wrap angles to (-π, π]."""
+    a = np.asarray(a, dtype=float)
+    w = np.remainder(a + np.pi, _TWO_PI) - np.pi
+    return np.where(w == -np.pi, np.pi, w) if w.ndim else (np.pi if w == -np.pi else float(w))
+
+
+def rot(theta) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def compose(a, b) -> np.ndarray:
+    """a ∘ b for poses (3,) or (N, 3) (broadcast)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
+    y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
+    th = wrap_angle(a[..., 2] + b[..., 2])
+    return np.stack([x, y, th], axis=-1)
+
+
+def inverse(a) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    x = -(c * a[..., 0] + s * a[..., 1])
+    y = -(-s * a[..., 0] + c * a[..., 1])
+    return np.stack([x, y, wrap_angle(-a[..., 2])], axis=-1)
+
+
+def between(a, b) -> np.ndarray:
+    """a⁻¹ ∘ b: pose b expressed in frame a."""
+    return compose(inverse(a), b)
+
+
+def transform_points(pose, points) -> np.ndarray:
+    """Map (N, 2) points from the pose's child frame into its parent frame: R p + t."""
+    pose = np.asarray(pose, dtype=float)
+    pts = np.asarray(points, dtype=float)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    out = np.empty_like(pts)
+    out[:, 0] = c * pts[:, 0] - s * pts[:, 1] + pose[0]
+    out[:, 1] = s * pts[:, 0] + c * pts[:, 1] + pose[1]
+    return out
+
+
+def exp(xi) -> np.ndarray:
+    """SE(2) exponential of a tangent vector (vx, vy, ω), GTSAM's ``Pose2.Expmap``."""
+    xi = np.asarray(xi, dtype=float)
+    vx, vy, w = xi[..., 0], xi[..., 1], xi[..., 2]
+    small = np.abs(w) < 1e-9
+    w_safe = np.where(small, 1.0, w)
+    s_over = np.where(small, 1.0 - w * w / 6.0, np.sin(w) / w_safe)
+    c_over = np.where(small, w / 2.0, (1.0 - np.cos(w)) / w_safe)
+    x = s_over * vx - c_over * vy
+    y = c_over * vx + s_over * vy
+    return np.stack([x, y, wrap_angle(w)], axis=-1)
+
+
+def log(pose) -> np.ndarray:
+    """Inverse of :func:`exp` (GTSAM's ``Pose2.Logmap``)."""
+    p = np.asarray(pose, dtype=float)
+    x, y, w = p[..., 0], p[..., 1], wrap_angle(p[..., 2])
+    small = np.abs(w) < 1e-9
+    w_safe = np.where(small, 1.0, w)
+    half = w / 2.0
+    # V^{-1} for SE(2): [[a, b], [-b, a]] with a = (w/2) cot(w/2), b = w/2
+    a = np.where(small, 1.0 - w * w / 12.0, half * np.cos(half) / np.where(small, 1.0, np.sin(half)))
+    del w_safe
+    vx = a * x + half * y
+    vy = -half * x + a * y
+    return np.stack([vx, vy, w], axis=-1)
+
+
+def to_pose2(p):
+    """(x, y, θ) or an existing Pose2 → ``gtsam.Pose2``."""
+    import gtsam
+
+    if isinstance(p, gtsam.Pose2):
+        return p
+    p = np.asarray(p, dtype=float).reshape(3)
+    return gtsam.Pose2(float(p[0]), float(p[1]), float(p[2]))
+
+
+def from_pose2(p) -> np.ndarray:
+    """``gtsam.Pose2`` (or anything of length 3) → np.array([x, y, θ])."""
+    if hasattr(p, "theta"):
+        return np.array([p.x(), p.y(), p.theta()])
+    return np.asarray(p, dtype=float).reshape(3)
+
+
+def interpolate(a, b, alpha: float) -> np.ndarray:
+    """Pose at fraction ``alpha`` of the way from a to b (along the geodesic a ∘ Exp(α Log(a⁻¹ b)))."""
+    return compose(a, exp(alpha * log(between(a, b))))

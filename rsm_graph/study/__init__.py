@@ -1,0 +1,1 @@
+"""Graph-level robust-kernel study: outlier injection, kernel comparison, Dask sweeps."""
