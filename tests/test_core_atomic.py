@@ -1,0 +1,36 @@
+"""Outputs appear whole or not at all."""
+import os
+
+import pytest
+
+from rsm_graph.atomic import atomic_directory, atomic_write, write_text
+
+
+def test_atomic_write_replaces_only_on_success(tmp_path):
+    target = tmp_path / "out.txt"
+    write_text(target, "old")
+    with pytest.raises(RuntimeError):
+        with atomic_write(target) as fh:
+            fh.write("new, half")
+            raise RuntimeError("boom")
+    assert target.read_text() == "old"
+    assert os.listdir(tmp_path) == ["out.txt"]  # no temp file left behind
+    write_text(target, "new")
+    assert target.read_text() == "new"
+
+
+def test_atomic_directory_swaps_in_whole_or_leaves_old(tmp_path):
+    out = tmp_path / "run"
+    with atomic_directory(out) as d:
+        (d / "a.txt").write_text("1")
+    assert (out / "a.txt").read_text() == "1"
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_directory(out) as d:
+            (d / "b.txt").write_text("partial")
+            raise KeyboardInterrupt
+    assert sorted(os.listdir(out)) == ["a.txt"]
+    assert sorted(os.listdir(tmp_path)) == ["run"]
+    with atomic_directory(out) as d:
+        (d / "c.txt").write_text("2")
+    assert sorted(os.listdir(out)) == ["c.txt"]
+    assert sorted(os.listdir(tmp_path)) == ["run"]
