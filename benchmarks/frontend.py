@@ -1,0 +1,290 @@
+"""Front-end benchmark: accuracy, robustness, degeneracy, covariance consistency, real scans, speed.
+
+    .venv/bin/python benchmarks/frontend.py            # the full run (the numbers in the closing note)
+    .venv/bin/python benchmarks/frontend.py --quick    # a short smoke run
+
+Sections (the issue's "must show" list): 1 seed scene, 2 ray-cast pairs with movers and large initial
+errors (per kernel and per case), 3 corridor degeneracy, 4 NEES on static pairs, 5 real scans
+(radish-corrected keyframes, consecutive and 5 apart), 6 speed against Open3D's registration_icp.
+Medians everywhere; ratios against a baseline measured in the same run.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import median, shared_data  # noqa: E402
+
+from rsm_graph import se2  # noqa: E402
+from rsm_graph.frontend.config import MatchConfig  # noqa: E402
+from rsm_graph.frontend.correspondences import prepare_target  # noqa: E402
+from rsm_graph.frontend.matcher import match_scans  # noqa: E402
+from rsm_graph.sim.scenes import scene_pair, seed_scene  # noqa: E402
+
+KERNELS = ("l2", "huber", "tukey", "cauchy", "geman_mcclure", "em")
+SUCCESS_T, SUCCESS_R = 0.05, np.deg2rad(1.0)
+
+
+def errors(true_pose, est) -> tuple[float, float]:
+    e = se2.between(true_pose, est)
+    return float(np.hypot(e[0], e[1])), float(abs(e[2]))
+
+
+def timed_match(*args, **kw):
+    t0 = time.perf_counter()
+    r = match_scans(*args, **kw)
+    return r, time.perf_counter() - t0
+
+
+# --------------------------------------------------------------------------------- 1. seed scene
+def seed_section():
+    print("\n## 1. Seed scene (true motion 12 deg, (0.35, -0.10), noise 0.02)")
+    s = seed_scene()
+    print(f"{'kernel':<15}{'metric':<16}{'trans err (cm)':>15}{'rot err (deg)':>15}{'iters':>7}")
+    for kernel in KERNELS:
+        for metric in ("point_to_point", "point_to_line"):
+            r = match_scans(s.source, s.target, None, MatchConfig(kernel=kernel, metric=metric))
+            t, a = errors(s.true_pose, r.pose_vector())
+            print(f"{kernel:<15}{metric:<16}{100 * t:>15.3f}{np.rad2deg(a):>15.4f}{r.iterations:>7}")
+    r = match_scans(s.source, s.target)
+    t, a = errors(s.true_pose, r.pose_vector())
+    print(f"default config: {100 * t:.3f} cm, {np.rad2deg(a):.4f} deg (targets < 1 cm, < 0.1 deg)")
+
+
+# --------------------------------------------------------------------------- 2. robustness pairs
+def make_cases(n_pairs: int, seed: int = 7):
+    """Rooms and warehouses, movers 0-40 %, initial errors up to 30 deg / 1 m (random direction)."""
+    rng = np.random.default_rng(seed)
+    cases = []
+    kinds = ("room", "warehouse")
+    for i in range(n_pairs):
+        kind = kinds[i % 2]
+        mf = float(rng.uniform(0.0, 0.4))
+        pair = scene_pair(kind, 10_000 + i, mf)
+        level = float(rng.uniform(0.0, 1.0))
+        d = rng.normal(size=2)
+        d /= np.linalg.norm(d)
+        perturb = np.array([*(level * 1.0 * d), level * np.deg2rad(30.0) * rng.choice([-1, 1])])
+        guess = se2.compose(pair.true_pose, perturb)
+        cases.append((pair, guess, level))
+    return cases
+
+
+def _bin(x, edges):
+    return int(np.searchsorted(edges, x, side="right") - 1)
+
+
+def robustness_section(cases, kernels=KERNELS):
+    print(f"\n## 2. Ray-cast pairs: {len(cases)} pairs, movers 0-40 %, initial error up to 30 deg / 1 m")
+    print("success = < 5 cm and < 1 deg; case bins by mover share and by initial error (share of 30 deg / 1 m)")
+    mover_edges, init_edges = [0, 0.1, 0.2, 0.3, 0.41], [0, 0.34, 0.67, 1.01]
+    header = (f"{'kernel':<15}{'all':>7}" + "".join(f"{'room' if k == 0 else 'wareh.':>8}" for k in range(2))
+              + "".join(f"{f'mv<{mover_edges[b + 1]:.1f}':>9}" for b in range(4))
+              + "".join(f"{f'err<{init_edges[b + 1]:.2f}':>10}" for b in range(3)) + f"{'ms':>8}")
+    print(header)
+    results = {}
+    for kernel in kernels:
+        cfg = MatchConfig(kernel=kernel)
+        ok, kind_i, mv_b, in_b, ms = [], [], [], [], []
+        for pair, guess, level in cases:
+            r, dt = timed_match(pair.source, pair.target, guess, cfg)
+            t, a = errors(pair.true_pose, r.pose_vector())
+            ok.append(t < SUCCESS_T and a < SUCCESS_R)
+            kind_i.append(0 if pair.kind == "room" else 1)
+            mv_b.append(_bin(pair.mover_fraction, mover_edges))
+            in_b.append(_bin(level, init_edges))
+            ms.append(1e3 * dt)
+        ok, kind_i, mv_b, in_b = map(np.asarray, (ok, kind_i, mv_b, in_b))
+        cells = [ok.mean()] + [ok[kind_i == k].mean() for k in range(2)]
+        cells += [ok[mv_b == b].mean() if (mv_b == b).any() else np.nan for b in range(4)]
+        cells += [ok[in_b == b].mean() if (in_b == b).any() else np.nan for b in range(3)]
+        row = f"{kernel:<15}" + f"{100 * cells[0]:>6.1f}%" + "".join(f"{100 * c:>7.1f}%" for c in cells[1:3])
+        row += "".join(f"{100 * c:>8.1f}%" for c in cells[3:7]) + "".join(f"{100 * c:>9.1f}%" for c in cells[7:])
+        print(row + f"{median(ms):>8.2f}")
+        results[kernel] = float(ok.mean())
+    best = max(results, key=results.get)
+    print(f"best kernel: {best} ({100 * results[best]:.1f} %); default config kernel: {MatchConfig().kernel}")
+    return results
+
+
+# ------------------------------------------------------------------------------- 3. degeneracy
+def degeneracy_section(n: int):
+    print(f"\n## 3. Degeneracy: {n} corridors and {n} rooms (static, guess within 5 cm / 1 deg)")
+    rng = np.random.default_rng(3)
+    flagged, along, room_flag = [], [], []
+    for i in range(n):
+        c = scene_pair("corridor", 20_000 + i, 0.0)
+        guess = se2.compose(c.true_pose, [*rng.normal(0, 0.03, 2), rng.normal(0, 0.01)])
+        r = match_scans(c.source, c.target, guess)
+        flagged.append(r.degenerate)
+        if r.weak_direction is not None:
+            v = r.weak_direction
+            along.append(abs(v[:2] @ c.axis) / max(np.linalg.norm(v), 1e-12) > 0.9)
+        else:
+            along.append(False)
+        room = scene_pair("room", 21_000 + i, 0.0)
+        guess = se2.compose(room.true_pose, [*rng.normal(0, 0.03, 2), rng.normal(0, 0.01)])
+        room_flag.append(match_scans(room.source, room.target, guess).degenerate)
+    print(f"corridors flagged degenerate: {100 * np.mean(flagged):.1f} % (target >= 95 %), weak direction "
+          f"along the corridor (|cos| > 0.9): {100 * np.mean(along):.1f} %")
+    print(f"rooms flagged degenerate: {100 * np.mean(room_flag):.1f} % (target < 5 %)")
+
+
+# ------------------------------------------------------------------------------------- 4. NEES
+def nees_section(n: int):
+    print(f"\n## 4. Covariance consistency: NEES on {n} static pairs (rooms + warehouses), ideal mean 3")
+    rng = np.random.default_rng(4)
+    raw, cal = [], []
+    cfg_raw = MatchConfig(covariance="raw")
+    for i in range(n):
+        pair = scene_pair(("room", "warehouse")[i % 2], 30_000 + i, 0.0)
+        guess = se2.compose(pair.true_pose, [*rng.normal(0, 0.05, 2), rng.normal(0, 0.02)])
+        for cfg, out in ((cfg_raw, raw), (MatchConfig(), cal)):
+            r = match_scans(pair.source, pair.target, guess, cfg)
+            if not r.converged:
+                continue
+            # est = true ∘ Exp(e): the error lives in the right tangent space, like the covariance
+            e = se2.log(se2.between(pair.true_pose, r.pose_vector()))
+            out.append(float(e @ np.linalg.solve(r.covariance, e)))
+    print(f"raw sigma^2 (J^T W J)^-1: median NEES {median(raw):.2f}, mean {np.mean(raw):.2f}")
+    print(f"calibrated (block sandwich): median NEES {median(cal):.2f}, mean {np.mean(cal):.2f} "
+          f"(target median in [1, 9]); over-confidence of raw = {np.mean(raw) / 3:.1f}x in variance")
+    return raw, cal
+
+
+# --------------------------------------------------------------------------------- 5. real scans
+def read_keyframes(log: Path, n: int):
+    """The first ``n`` scans of a corrected log: points and the corrected laser pose of each."""
+    from rsm_graph.io.scans import read_scans
+
+    out = []
+    for sc in read_scans(log, check_stamps=False):  # keyframe logs repeat stamps; only poses matter here
+        if sc.odom is None:
+            continue
+        # FLASER laser pose = corrected pose
+        out.append((sc.points(), se2.compose(se2.from_pose2(sc.odom), se2.from_pose2(sc.laser_offset))))
+        if len(out) >= n:
+            break
+    return out
+
+
+def real_section(quick: bool):
+    data = shared_data() / "radish-corrected"
+    logs = sorted(data.glob("*.log.gz"))
+    n = 40 if quick else 150
+    print(f"\n## 5. Real scans: radish-corrected keyframes (first {n} scans per log) against the corrected poses")
+    print("gap 1: guess = our previous gap-1 estimate (constant velocity; identity at the start);")
+    print("gap 5: guess = our own chained gap-1 matches. The reference poses are never used as guesses.")
+    print(f"{'log':<20}{'gap':>4}{'pairs':>6}{'med trans (cm)':>15}{'med rot (deg)':>14}"
+          f"{'<5cm&1deg':>10}{'med eta':>8}{'ms':>7}")
+    summary = {1: ([], []), 5: ([], [])}
+    for log in logs[: 4 if quick else len(logs)]:
+        frames = read_keyframes(log, n)
+        chain = [np.zeros(3)]
+        for gap in (1, 5):
+            te, re_, ms, eta = [], [], [], []
+            for i in range(len(frames) - gap):
+                (tgt, pa), (src, pb) = frames[i], frames[i + gap]
+                if len(src) < 10 or len(tgt) < 10:
+                    if gap == 1:
+                        chain.append(chain[-1])
+                    continue
+                if gap == 1:
+                    guess = se2.between(chain[-2], chain[-1]) if len(chain) > 1 else np.zeros(3)
+                else:
+                    guess = se2.between(chain[i], chain[i + gap])
+                r, dt = timed_match(src, tgt, guess)
+                if gap == 1:
+                    chain.append(se2.compose(chain[-1], r.pose_vector()))
+                t, a = errors(se2.between(pa, pb), r.pose_vector())
+                te.append(t)
+                re_.append(a)
+                ms.append(1e3 * dt)
+                eta.append(r.inlier_ratio)
+            summary[gap][0].extend(te)
+            summary[gap][1].extend(re_)
+            ok = np.mean([(t < 0.05 and a < np.deg2rad(1)) for t, a in zip(te, re_)]) if te else float("nan")
+            name = log.name.replace("-corrected.log.gz", "")
+            print(f"{name:<20}{gap:>4}{len(te):>6}{100 * median(te):>15.2f}{np.rad2deg(median(re_)):>14.3f}"
+                  f"{100 * ok:>9.1f}%{median(eta):>8.2f}{median(ms):>7.2f}")
+    for gap, (te, re_) in summary.items():
+        print(f"all logs, gap {gap}: median {100 * median(te):.2f} cm, {np.rad2deg(median(re_)):.3f} deg "
+              f"over {len(te)} pairs")
+
+
+# ------------------------------------------------------------------------------------ 6. speed
+def speed_section(cases):
+    print(f"\n## 6. Speed on {len(cases)} pairs with a good guess (<= 10 cm / 2 deg): ours vs Open3D")
+    try:
+        import open3d as o3d
+    except ImportError:
+        print("open3d not installed (.venv/bin/pip install open3d): skipped")
+        return
+    reg = o3d.pipelines.registration
+    rng = np.random.default_rng(6)
+    ours, o3d_ms, ours_ok, o3d_ok, ours_prep = [], [], [], [], []
+    for pair, _, _ in cases:
+        guess = se2.compose(pair.true_pose, [*rng.uniform(-0.07, 0.07, 2), rng.uniform(-0.035, 0.035)])
+        t0 = time.perf_counter()
+        r = match_scans(pair.source, pair.target, guess)
+        ours.append(1e3 * (time.perf_counter() - t0))
+        t, a = errors(pair.true_pose, r.pose_vector())
+        ours_ok.append(t < SUCCESS_T and a < SUCCESS_R)
+        t0 = time.perf_counter()
+        tgt = prepare_target(pair.target)
+        match_scans(pair.source, tgt, guess)
+        ours_prep.append(1e3 * (time.perf_counter() - t0))
+
+        t0 = time.perf_counter()
+        src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.c_[pair.source, np.zeros(len(pair.source))]))
+        tg = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.c_[pair.target, np.zeros(len(pair.target))]))
+        tg.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(5))
+        nr = np.asarray(tg.normals)
+        nr[:, 2] = 0.0   # in-plane normals for a planar scan
+        norm = np.linalg.norm(nr, axis=1, keepdims=True)
+        tg.normals = o3d.utility.Vector3dVector(np.where(norm > 1e-9, nr / np.maximum(norm, 1e-9), [1, 0, 0]))
+        init = np.eye(4)
+        init[:2, :2] = se2.rot(guess[2])
+        init[:2, 3] = guess[:2]
+        est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=0.1))
+        res = reg.registration_icp(src, tg, 0.5, init, est, reg.ICPConvergenceCriteria(max_iteration=30))
+        o3d_ms.append(1e3 * (time.perf_counter() - t0))
+        T = np.asarray(res.transformation)
+        t, a = errors(pair.true_pose, [T[0, 3], T[1, 3], np.arctan2(T[1, 0], T[0, 0])])
+        o3d_ok.append(t < SUCCESS_T and a < SUCCESS_R)
+    print(f"ours (target prepared per call): median {median(ours):.2f} ms, success {100 * np.mean(ours_ok):.1f} %")
+    print(f"Open3D registration_icp (p2plane + Tukey, normals per call): median {median(o3d_ms):.2f} ms, "
+          f"success {100 * np.mean(o3d_ok):.1f} %")
+    print(f"ratio Open3D / ours: {median(o3d_ms) / median(ours):.2f}x (>= 1 means ours is not slower)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a short run (fewer pairs, fewer logs)")
+    ap.add_argument("--only", default="123456", help="sections to run, e.g. 25")
+    ns = ap.parse_args(argv)
+    n_pairs = 60 if ns.quick else 510
+    cases = make_cases(n_pairs) if set(ns.only) & {"2", "6"} else []
+    if "1" in ns.only:
+        seed_section()
+    if "2" in ns.only:
+        robustness_section(cases, ("huber", "tukey", "em") if ns.quick else KERNELS)
+    if "3" in ns.only:
+        degeneracy_section(20 if ns.quick else 100)
+    if "4" in ns.only:
+        nees_section(30 if ns.quick else 200)
+    if "5" in ns.only:
+        real_section(ns.quick)
+    if "6" in ns.only:
+        speed_section(cases[: 40 if ns.quick else 200])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""The pipeline on the raw Freiburg/Radish logs against the benchmark's ground-truth relations.
+
+    .venv/bin/python benchmarks/radish.py            # all three logs, every variant (long: minutes)
+    .venv/bin/python benchmarks/radish.py --quick    # mit-csail only: full pipeline and odometry-only
+
+For each log: raw odometry (baseline, same run), the full pipeline (configs/default.yaml), odometry-only
+mode (loop closures off), kernels none / Huber / Tukey and the edge policy off. Errors are the relation
+metric of Kümmerle et al. 2009 (mean ± std of |translation| and |rotation| over all relations);
+"x real time" is the log's duration divided by the pipeline's wall time on this machine (one process).
+Published numbers for comparison: Kümmerle et al. 2009 (scan matching) and Hess et al. 2016 (Cartographer).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from benchmarks.common import REPO, shared_data  # noqa: E402
+
+PUBLISHED = {  # log: (raw odometry m, deg), Kümmerle scan matching m, Cartographer (m, deg)
+    "aces": ((0.549, 2.2), 0.173, (0.0375, 0.373)),
+    "fr079": ((6.50, 30.2), 0.258, (0.0452, 0.538)),
+    "mit-csail": ((1.68, 5.1), 0.106, (0.0319, 0.369)),
+}
+
+VARIANTS = {
+    "full": {},
+    "odometry-only": {"loop_closure": {"enabled": False}},
+    "kernel none": {"backend": {"kernel": "none"}},
+    "kernel huber": {"backend": {"kernel": "huber"}},
+    "kernel tukey": {"backend": {"kernel": "tukey"}},
+    "edge policy off": {"edge_policy": {"enabled": False}},
+}
+
+
+def raw_odometry(log: Path, config):
+    from rsm_graph import se2
+    from rsm_graph.io.scans import read_scans
+
+    s = config.sensor
+    stamps, poses = [], []
+    for scan in read_scans(log, scan_topic=s.scan_topic, odom_topic=s.odom_topic):
+        if scan.odom is not None:
+            stamps.append(scan.stamp)
+            poses.append(se2.compose(se2.from_pose2(scan.odom), se2.from_pose2(scan.laser_offset)))
+    return np.array(stamps), np.array(poses)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="mit-csail only, full and odometry-only")
+    ap.add_argument("--logs", default="aces,fr079,mit-csail")
+    ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma list of: {', '.join(VARIANTS)}")
+    ap.add_argument("--beam-spacing", action="store_true",
+                    help="also run the full pipeline with 1.0° beam spacing on 180-beam logs")
+    args = ap.parse_args(argv)
+    from rsm_graph.io.relations import read_relations
+    from rsm_graph.metrics import relation_error
+    from rsm_graph.pipeline import load_config, run_pipeline
+
+    data = shared_data() / "radish"
+    logs = ["mit-csail"] if args.quick else args.logs.split(",")
+    variants = ["full", "odometry-only"] if args.quick else args.variants.split(",")
+    rows = []
+    header = (f"{'log':10s} {'variant':16s} {'trans m':>16s} {'rot deg':>14s} {'loops':>5s} {'wall s':>7s} "
+              f"{'x real':>6s}  vs bar")
+    print(header)
+    for name in logs:
+        log = data / name / f"{name}.orig.bag"
+        rel = read_relations(data / name / f"{name}.relations")
+        per_log = REPO / "configs" / f"{name}.yaml"
+        base = load_config(per_log if per_log.exists() else REPO / "configs" / "default.yaml")
+        st, od = raw_odometry(log, base)
+        e = relation_error(st, od, rel)
+        (po, kum, carto) = PUBLISHED[name]
+        print(f"{name:10s} {'raw odometry':16s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
+              f"{e.rot_std_deg:5.3f} {'':>5s} {'':>7s} {'':>6s}  published {po[0]} m / {po[1]}°")
+        todo = [(v, VARIANTS[v]) for v in variants]
+        if args.beam_spacing:
+            todo.append(("full, 1.0° beams", {"sensor": {"beam_spacing_deg": 1.0}}))
+        for label, overrides in todo:
+            cfg = load_config(per_log if per_log.exists() else REPO / "configs" / "default.yaml", overrides)
+            t0 = time.perf_counter()
+            res = run_pipeline(log, cfg, progress=False)
+            wall = time.perf_counter() - t0
+            e = relation_error(res.stamps, res.poses, rel)
+            dur = res.report["duration_s"]
+            bar = kum if label == "odometry-only" else carto[0]
+            vs = f"{e.trans_mean / bar:5.2f}x {'Kümmerle SM' if label == 'odometry-only' else 'Cartographer'}"
+            if label != "odometry-only":
+                vs += f", rot {e.rot_mean_deg / carto[1]:4.2f}x"
+            print(f"{name:10s} {label:16s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
+                  f"{e.rot_std_deg:5.3f} {res.report['loop_closures']['kept']:5d} {wall:7.1f} {dur / wall:6.1f}  {vs}"
+                  f"{'' if e.n_missing == 0 else f'  ({e.n_missing} relations missing)'}", flush=True)
+            rows.append((name, label, e, wall, dur))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

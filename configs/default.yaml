@@ -1,0 +1,62 @@
+# rsm-graph default pipeline configuration (the same values as the built-in defaults).
+# Every key is optional: a config file only needs the keys it changes. Full reference: README.md.
+# Per-log files (e.g. configs/fr079.yaml) may state sensor facts only.
+sensor:
+  scan_topic: null        # bag topic / CARMEN laser message (null: automatic)
+  odom_topic: null
+  beam_spacing_deg: null  # null: as stored in the log
+  range_max: null         # null: as stored in the log
+  laser_offset: null      # [x m, y m, theta deg] base_T_laser; null: from the log (/tf_static)
+preprocess:
+  min_range: 0.0
+  max_range: null
+  voxel: 0.05
+  min_points: 20
+keyframes:
+  distance: 0.3
+  angle: 10.0
+  time: 10.0
+submap:
+  keyframes: 5
+  voxel: 0.05
+nonkeyframes: match
+matcher: {}               # the front end's own defaults (rsm_graph.frontend.config.MatchConfig)
+odometry:
+  sigma_xy: 0.02
+  sigma_xy_per_m: 0.1
+  sigma_theta: 0.5
+  sigma_theta_per_rad: 0.1
+  sigma_theta_per_m: 2.0
+  missing_sigma: 10.0
+edge_policy:
+  enabled: true
+  min_inlier_ratio: 0.5
+  low_inlier_action: drop
+  inflate_factor: 100.0
+  degenerate_sigma: 1.0
+loop_closure:
+  enabled: true
+  search_radius: 4.0
+  min_travel: 10.0
+  every: 3
+  max_candidates: 2
+  submap_keyframes: 5
+  min_inlier_ratio: 0.6
+  gate_probability: 0.999
+  drift_per_m: 0.05
+  drift_deg_per_m: 0.5
+  search_window_xy: 1.5
+  search_window_theta: 20.0
+  optimize_every: 10
+backend:
+  optimizer: lm
+  kernel: cauchy
+  kernel_constant: null
+  robust_edges: [match, odometry, loop]
+  max_iterations: 100
+  relative_error_tol: 1.0e-06
+  fallback_to_initial: true
+output:
+  map_resolution: 0.05
+  map: true
+  png: true

@@ -1,0 +1,114 @@
+"""Loop closures: candidate search on the current estimate, verification, and a Mahalanobis gate.
+
+Candidates for a new keyframe i are old keyframes j within ``search_radius`` of it (current estimate)
+that lie at least ``min_travel`` metres back along the path (so that the sequential matches do not
+count as loops). Each candidate is verified by matching i's local submap against a submap around j
+with the correlative search enabled (global within the search window), then accepted only if the
+robust match converged with a high inlier ratio, is not degenerate, and agrees with the current
+estimate within a χ² gate whose covariance is the match covariance plus the drift the estimate may
+have accumulated over the path between j and i.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import se2
+
+# χ²₃ quantiles: the gate's probability → threshold
+_CHI2_3 = {0.9: 6.251, 0.95: 7.815, 0.99: 11.345, 0.999: 16.266}
+
+
+@dataclass(frozen=True)
+class LoopClosureConfig:
+    enabled: bool = field(default=True, metadata=dict(help="search for and add loop closures"))
+    search_radius: float = field(default=4.0, metadata=dict(
+        positive=True, help="metres: old keyframes this close to the new one (current estimate) are candidates"))
+    min_travel: float = field(default=10.0, metadata=dict(
+        min=0.0, help="metres of path between two keyframes before they may form a loop closure"))
+    every: int = field(default=3, metadata=dict(
+        min=1, help="search for loop closures at every n-th keyframe"))
+    max_candidates: int = field(default=2, metadata=dict(
+        min=1, help="candidates verified per search (nearest first, mutually spaced)"))
+    submap_keyframes: int = field(default=5, metadata=dict(
+        min=0, help="keyframes on either side of the old keyframe merged into the loop target submap"))
+    min_inlier_ratio: float = field(default=0.6, metadata=dict(
+        min=0.0, max=1.0, help="a loop match needs at least this inlier ratio"))
+    gate_probability: float = field(default=0.999, metadata=dict(
+        help="χ² gate (3 dof) on the disagreement with the current estimate: 0.9, 0.95, 0.99 or 0.999"))
+    drift_per_m: float = field(default=0.05, metadata=dict(
+        positive=True, help="metres of translation drift per metre of path assumed by the gate"))
+    drift_deg_per_m: float = field(default=0.5, metadata=dict(
+        positive=True, help="degrees of heading drift per metre of path assumed by the gate"))
+    search_window_xy: float = field(default=1.5, metadata=dict(
+        positive=True, help="metres: half-width of the correlative search around the predicted loop pose"))
+    search_window_theta: float = field(default=20.0, metadata=dict(
+        positive=True, help="degrees: half-width of the correlative search in heading"))
+    optimize_every: int = field(default=10, metadata=dict(
+        min=1, help="re-optimise the graph after this many accepted loop closures (candidate search then "
+                    "uses the corrected estimate)"))
+
+    def __post_init__(self):
+        if self.gate_probability not in _CHI2_3:
+            raise ValueError(f"gate_probability must be one of {sorted(_CHI2_3)}")
+
+
+def gate_threshold(config: LoopClosureConfig) -> float:
+    return _CHI2_3[config.gate_probability]
+
+
+def candidates(i: int, poses: np.ndarray, travelled: np.ndarray, config: LoopClosureConfig,
+               spacing: int = 1) -> list[int]:
+    """Old keyframe indices to try for keyframe ``i`` (nearest first, at least ``spacing`` apart).
+
+    ``poses`` (K, 3) current estimates, ``travelled`` (K,) cumulative path length at each keyframe.
+    """
+    old = np.nonzero(travelled[: i + 1] <= travelled[i] - config.min_travel)[0]
+    if len(old) == 0:
+        return []
+    d = np.hypot(*(poses[old, :2] - poses[i, :2]).T)
+    near = old[d <= config.search_radius]
+    order = near[np.argsort(d[d <= config.search_radius], kind="stable")]
+    chosen: list[int] = []
+    for j in order:
+        if all(abs(int(j) - c) >= spacing for c in chosen):
+            chosen.append(int(j))
+        if len(chosen) == config.max_candidates:
+            break
+    return chosen
+
+
+def drift_covariance(path_length: float, config: LoopClosureConfig) -> np.ndarray:
+    s_xy = config.drift_per_m * path_length
+    s_th = np.radians(config.drift_deg_per_m) * path_length
+    return np.diag([s_xy ** 2, s_xy ** 2, s_th ** 2])
+
+
+def mahalanobis2(predicted, measured, covariance) -> float:
+    """χ² of Log(predicted⁻¹ ∘ measured) under ``covariance`` (x, y, θ)."""
+    err = se2.log(se2.between(predicted, measured))
+    return float(err @ np.linalg.solve(covariance, err))
+
+
+@dataclass(frozen=True)
+class LoopDecision:
+    accepted: bool
+    reason: str
+    chi2: float = float("nan")
+
+
+def verify(match, predicted, path_length: float, config: LoopClosureConfig) -> LoopDecision:
+    """Accept or reject a verified match (a MatchResult of i's submap against j's) of pose j_T_i."""
+    pose = se2.from_pose2(match.pose)
+    cov = np.asarray(match.covariance, dtype=float)
+    if not (match.converged and np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))):
+        return LoopDecision(False, "match did not converge")
+    if match.degenerate:
+        return LoopDecision(False, "degenerate match")
+    if not match.inlier_ratio >= config.min_inlier_ratio:
+        return LoopDecision(False, f"inlier ratio {match.inlier_ratio:.2f} < {config.min_inlier_ratio}")
+    chi2 = mahalanobis2(predicted, pose, cov + drift_covariance(path_length, config))
+    if not chi2 <= gate_threshold(config):
+        return LoopDecision(False, f"Mahalanobis gate: chi2 {chi2:.1f} > {gate_threshold(config):.1f}", chi2)
+    return LoopDecision(True, "accepted", chi2)

@@ -1,0 +1,136 @@
+"""Optimiser wrappers: batch Levenberg–Marquardt (default), iSAM2 and GNC (TLS / GM).
+
+All three take the same :class:`~rsm_graph.backend.graph.PoseGraph` and return an
+:class:`OptimizeResult`. GTSAM's ``IndeterminantLinearSystemException`` (an under-constrained graph)
+surfaces as :class:`BackendError`, a user-facing error; the pipeline can instead fall back to its
+initial (front-end) estimate and record that in the report.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ..errors import RsmError
+from .graph import PoseGraph, values_to_array
+
+OPTIMIZERS = ("lm", "isam2", "gnc_tls", "gnc_gm")
+
+
+class BackendError(RsmError):
+    """The graph could not be solved (under-constrained / indeterminant linear system)."""
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    optimizer: Literal["lm", "isam2", "gnc_tls", "gnc_gm"] = field(default="lm", metadata=dict(
+        help="lm: batch Levenberg-Marquardt; isam2: incremental; gnc_tls / gnc_gm: graduated "
+             "non-convexity with odometry and scan-match edges as known inliers"))
+    kernel: Literal["none", "huber", "cauchy", "tukey", "geman_mcclure", "welsch", "dcs"] = field(
+        default="cauchy", metadata=dict(help="robust kernel on scan-match and loop-closure edges (lm, isam2)"))
+    kernel_constant: float | None = field(default=None, metadata=dict(
+        help="kernel constant in whitened units (null: the kernel's 95%-efficiency default)"))
+    robust_edges: tuple[Literal["match", "odometry", "loop"], ...] = field(
+        default=("match", "odometry", "loop"), metadata=dict(
+            help="edge kinds that get the kernel (wheel odometry has gross errors too: slip, frozen encoders)"))
+    l2_warm_start: bool = field(default=True, metadata=dict(
+        help="lm / isam2: first solve without the kernel, then with it from that solution. A loop closure "
+             "after long drift starts hundreds of sigmas away, where a robust kernel gives it ~zero weight "
+             "and LM stalls; the L2 pass moves the graph into the kernel's basin (as GNC does)"))
+    max_iterations: int = field(default=100, metadata=dict(min=1, help="optimiser iteration limit"))
+    relative_error_tol: float = field(default=1e-6, metadata=dict(
+        positive=True, help="stop when the relative cost decrease is below this"))
+    fallback_to_initial: bool = field(default=True, metadata=dict(
+        help="if GTSAM finds the system indeterminant, keep the front-end estimate (recorded in report.json) "
+             "instead of failing"))
+
+
+@dataclass(frozen=True)
+class OptimizeResult:
+    keys: tuple[int, ...]
+    poses: np.ndarray  # (len(keys), 3)
+    optimizer: str
+    iterations: int
+    initial_error: float
+    final_error: float
+    seconds: float
+    factor_weights: np.ndarray | None = None  # GNC weights per factor (1 inlier … 0 outlier)
+
+
+def _is_indeterminant(exc: Exception) -> bool:
+    return "ndetermina" in str(exc)
+
+
+def optimize(graph: PoseGraph, config: BackendConfig) -> OptimizeResult:
+    """Solve the graph with the configured optimiser; raises BackendError if it is indeterminant."""
+    import gtsam
+
+    t0 = time.perf_counter()
+    gnc = config.optimizer.startswith("gnc")
+    fg, values, kinds = graph.to_gtsam("none" if gnc else config.kernel, config.kernel_constant,
+                                       tuple(config.robust_edges))
+    keys = tuple(sorted(graph.nodes))
+    initial_error = fg.error(values)
+    weights = None
+    try:
+        if config.l2_warm_start and not gnc and config.kernel != "none":
+            fg_l2, _, _ = graph.to_gtsam("none")
+            values = _lm(fg_l2, values, config)[0]
+        if config.optimizer == "lm":
+            result, iterations = _lm(fg, values, config)
+        elif config.optimizer == "isam2":
+            result, iterations = _isam2(fg, values, kinds, graph, keys)
+        else:
+            params = gtsam.GncLMParams()
+            params.setLossType(gtsam.GncLossType.TLS if config.optimizer == "gnc_tls" else gtsam.GncLossType.GM)
+            params.setMaxIterations(config.max_iterations)
+            # The prior, wheel odometry and sequential scan matches are trusted: only loop closures
+            # are candidates for rejection.
+            params.setKnownInliers([k for k, kind in enumerate(kinds) if kind != "loop"])
+            opt = gtsam.GncLMOptimizer(fg, values, params)
+            result = opt.optimize()
+            weights = np.asarray(opt.getWeights(), dtype=float)
+            iterations = -1  # GTSAM does not expose the GNC iteration count
+    except RuntimeError as exc:
+        if _is_indeterminant(exc):
+            raise BackendError(
+                "the pose graph is under-constrained (GTSAM: indeterminant linear system); "
+                "the log may have gaps with neither odometry nor matchable scans") from None
+        raise
+    return OptimizeResult(keys, values_to_array(result, keys), config.optimizer, int(iterations),
+                          float(initial_error), float(fg.error(result)), time.perf_counter() - t0, weights)
+
+
+def _lm(fg, values, config: BackendConfig):
+    import gtsam
+
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(config.max_iterations)
+    params.setRelativeErrorTol(config.relative_error_tol)
+    opt = gtsam.LevenbergMarquardtOptimizer(fg, values, params)
+    return opt.optimize(), opt.iterations()
+
+
+def _isam2(fg, values, kinds, graph: PoseGraph, keys):
+    """Feed iSAM2 node by node in key order (each factor with the newest of its keys), as online."""
+    import gtsam
+
+    newest = {}
+    # factor 0 is the prior on keys[0]; the others follow graph.edges
+    newest.setdefault(keys[0], []).append(0)
+    for k, e in enumerate(graph.edges, start=1):
+        newest.setdefault(max(e.i, e.j), []).append(k)
+    isam = gtsam.ISAM2(gtsam.ISAM2Params())
+    updates = 0
+    for key in keys:
+        batch = gtsam.NonlinearFactorGraph()
+        for k in newest.get(key, []):
+            batch.add(fg.at(k))
+        new_values = gtsam.Values()
+        new_values.insert(key, values.atPose2(key))
+        isam.update(batch, new_values)
+        updates += 1
+    isam.update()  # one more relinearisation pass over the loop closures just added
+    return isam.calculateEstimate(), updates

@@ -1,0 +1,93 @@
+"""`rsm-graph compare-kernels`: robust kernels on one pose graph with injected wrong loop closures."""
+from __future__ import annotations
+
+HELP = "compare robust kernels / GNC / our screened method on a 2D pose graph with injected outliers"
+DESCRIPTION = (
+    "Reads GRAPH (g2o, TORO or iSAM; .gz too), adds wrong loop closures with the protocols of Sünderhauf & "
+    "Protzel 2012 (dx, dy ~ N(0, 0.3 m), dθ ~ N(0, 10°), the information of the graph's real loop closures; "
+    "edges with |i - j| = 1 are odometry), optimises with each method and prints ATE (after SE(2) "
+    "alignment) against the ground truth — or against the outlier-free optimum without --ground-truth — "
+    "with loop-closure precision/recall, iterations and seconds. Methods: none (L2), huber, cauchy, tukey, "
+    "geman_mcclure, welsch, dcs (constants in whitened units, optional NAME:CONSTANT), gnc-tls, gnc-gm, and "
+    "screened[-KERNEL] (ours: support pre-screen, robust stage, gated least squares).")
+
+
+def add_arguments(parser) -> None:
+    from ..study.compare import DEFAULT_METHODS
+    from ..study.outliers import MODES
+
+    parser.add_argument("graph", metavar="GRAPH", help="pose graph file")
+    parser.add_argument("--ground-truth", metavar="GT", help="g2o/TORO graph (VERTEX lines), TUM file with "
+                        "vertex ids as stamps, or 'x y theta' rows per vertex id")
+    amount = parser.add_mutually_exclusive_group()
+    amount.add_argument("--outliers", type=int, metavar="N", help="number of wrong loop closures (default 0)")
+    amount.add_argument("--outlier-percent", type=float, metavar="P",
+                        help="wrong loop closures as a percentage of the real ones")
+    amount.add_argument("--mix", metavar="MODE:N,...", help="several protocols at once, e.g. "
+                        "random:1000,local-group:200 (counts are edges; N%% for percentages)")
+    parser.add_argument("--outlier-mode", choices=MODES, default="random")
+    parser.add_argument("--group-size", type=int, default=10, metavar="K", help="edges per outlier group")
+    parser.add_argument("--window", type=int, default=50, help="max |i - j| of local outliers (poses)")
+    parser.add_argument("--kernels", default=",".join(DEFAULT_METHODS), help="comma-separated methods")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", metavar="OUT.json", help="write the results as JSON")
+    parser.add_argument("--plot", metavar="OUT.png", help="write a bar chart of ATE and time per method")
+
+
+def specs_from_args(args):
+    from ..errors import RsmError
+    from ..study.outliers import OutlierSpec, parse_specs
+
+    if args.group_size < 1 or args.window < 2:
+        raise RsmError("--group-size must be >= 1 and --window >= 2")
+    try:
+        if args.mix:
+            return parse_specs(args.mix, group_size=args.group_size, window=args.window)
+        if args.outlier_percent is not None:
+            if args.outlier_percent < 0:
+                raise RsmError("--outlier-percent must be >= 0")
+            return [OutlierSpec(args.outlier_mode, percent=args.outlier_percent, group_size=args.group_size,
+                                window=args.window)]
+        n = 0 if args.outliers is None else args.outliers
+        if n < 0:
+            raise RsmError("--outliers must be >= 0")
+        return [OutlierSpec(args.outlier_mode, count=n, group_size=args.group_size, window=args.window)] if n else []
+    except ValueError as exc:
+        raise RsmError(str(exc)) from None
+
+
+def main(args) -> int:
+    import json
+
+    from ..atomic import write_text
+    from ..errors import RsmError
+    from ..io.g2o import read_graph
+    from ..study.compare import compare, plot, table
+    from ..study.ground_truth import read_ground_truth
+    from ..study.solve import parse_method
+
+    try:
+        methods = [parse_method(m) for m in args.kernels.split(",") if m.strip()]
+    except ValueError as exc:
+        raise RsmError(f"--kernels: {exc}") from None
+    if not methods:
+        raise RsmError("--kernels: no methods given")
+    specs = specs_from_args(args)
+    graph = read_graph(args.graph)
+    truth = read_ground_truth(args.ground_truth) if args.ground_truth else None
+    try:
+        report = compare(graph, methods, truth=truth, specs=specs, seed=args.seed)
+    except ValueError as exc:
+        raise RsmError(f"{args.graph}: {exc}") from None
+    report["graph"] = args.graph
+    report["ground_truth"] = args.ground_truth or report["ground_truth"]
+    print(table(report))
+    if args.json:
+        write_text(args.json, json.dumps(report, indent=2, allow_nan=False, default=_no_nan) + "\n")
+    if args.plot:
+        plot(report, args.plot)
+    return 0
+
+
+def _no_nan(obj):
+    raise TypeError(f"not JSON serialisable: {obj!r}")

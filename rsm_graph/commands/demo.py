@@ -1,0 +1,162 @@
+"""`rsm-graph demo`: the pipeline on the embedded simulated warehouse log, scored against its ground truth."""
+from __future__ import annotations
+
+from pathlib import Path
+
+HELP = "run the pipeline on the embedded simulated warehouse log and compare robust vs plain L2"
+DESCRIPTION = (
+    "Run the default pipeline on data/demo.clf.gz (a simulated warehouse with people, vehicles, doors "
+    "and a crowd), write its outputs, and print a summary: scans, loop closures, dropped/inflated edges, "
+    "ATE and relation error against the ground truth for the robust default and for the same pipeline "
+    "with L2 and no edge policy, and how well the front end's dynamic-point flags find the simulator's "
+    "mover returns. trajectory.png shows the map, the ground truth and both estimates.")
+
+REPO = Path(__file__).resolve().parents[2]
+DATA = REPO / "data"
+DEFAULT_CONFIG = REPO / "configs" / "default.yaml"
+#: the command that made data/ (tests regenerate it and compare bytes)
+REGENERATE = "rsm-graph simulate warehouse --seed 1 --out data --name demo"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--out", default="out/demo", metavar="DIR", help="output folder (replaced atomically)")
+    parser.add_argument("--log", default=str(DATA / "demo.clf.gz"), metavar="LOG",
+                        help="simulated log; NAME.gt.tum, NAME.relations and NAME.movers.txt.gz must sit beside it")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG) if DEFAULT_CONFIG.exists() else None,
+                        metavar="FILE", help="pipeline config for the robust run")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the L2 / no-edge-policy comparison run")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _companions(log: Path) -> dict[str, Path]:
+    from ..errors import InputError
+    from ..sim.simulate import output_paths
+
+    name = log.name
+    for suffix in (".clf.gz", ".clf", ".log.gz", ".log"):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
+            break
+    paths = output_paths(log.parent, name)
+    for what in ("gt", "relations", "labels"):
+        if not paths[what].exists():
+            raise InputError(paths[what], f"missing beside the demo log (regenerate with: {REGENERATE})")
+    return paths
+
+
+def _summary_lines(report: dict, scores: dict, detection, out: Path) -> list[str]:
+    lc = report["loop_closures"]
+    kfm = report["edges"]["keyframe_matches"]
+    nkf = report["edges"]["nonkeyframe_matches"]
+    lines = [
+        f"scans {report['scans']} ({report['duration_s']:.0f} s of log), keyframes {report['keyframes']}, "
+        f"pipeline {report['timings_s']['total']:.1f} s",
+        f"loop closures: tried {lc['tried']}, accepted {lc['accepted']}, kept {lc['kept']}",
+        f"keyframe matches: kept {kfm['kept']}, dropped {kfm['dropped']}, inflated {kfm['inflated']}, "
+        f"degenerate {kfm['degenerate']} (other scans: dropped {nkf['dropped']}, inflated {nkf['inflated']})",
+        "",
+        f"{'against ground truth':34s} {'ATE rmse':>9s} {'ATE max':>8s} {'relations (mean)':>22s}",
+    ]
+    for label, s in scores.items():
+        lines.append(f"{label:34s} {s['ate_rmse_m']:8.3f}m {s['ate_max_m']:7.3f}m "
+                     f"{s['rel_trans_m']:9.4f} m {s['rel_rot_deg']:7.3f}°")
+    if "L2, no edge policy" in scores:
+        robust, plain = scores["robust default"]["ate_rmse_m"], scores["L2, no edge policy"]["ate_rmse_m"]
+        lines.append(f"ATE of L2 / ATE of robust: {plain / robust:.1f}x")
+    lines += ["", f"dynamic points (front end vs simulator labels, {detection.scans} scans, "
+                  f"{detection.mover_points} of {detection.points} returns on movers): "
+                  f"precision {detection.precision:.2f}, recall {detection.recall:.2f}"]
+    lines += ["", f"outputs in {out}/ (trajectory.tum, keyframes.tum, graph.g2o, map.pgm/.yaml, trajectory.png, "
+                  f"report.json, demo.json)"]
+    return lines
+
+
+def _scores(stamps, poses, gt_stamps, gt, relations) -> dict:
+    import numpy as np
+
+    from ..errors import RsmError
+    from ..metrics import associate, ate, relation_error
+
+    i, j = associate(stamps, gt_stamps)
+    if len(i) < len(gt_stamps):
+        raise RsmError(f"the trajectory misses {len(gt_stamps) - len(i)} ground-truth stamps")
+    a = ate(np.asarray(poses)[i], gt[j])
+    r = relation_error(stamps, poses, relations)
+    return {"ate_rmse_m": float(a.rmse), "ate_max_m": float(a.max), "rel_trans_m": float(r.trans_mean),
+            "rel_rot_deg": float(r.rot_mean_deg), "relations_used": int(r.n_used)}
+
+
+def main(args) -> int:
+    import json
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from dataclasses import replace
+
+    import numpy as np
+
+    from .. import se2
+    from ..atomic import atomic_directory, write_text
+    from ..errors import InputError
+    from ..io.occupancy import build_grid
+    from ..io.plot import plot_trajectory_png
+    from ..io.relations import read_relations
+    from ..io.scans import read_scans
+    from ..io.tum import read_tum, write_tum
+    from ..pipeline import load_config, run_pipeline, write_outputs
+    from ..sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory
+    from ..sim.simulate import read_labels
+
+    log = Path(args.log)
+    if not log.exists():
+        raise InputError(log, f"demo log not found (regenerate it with: {REGENERATE})")
+    paths = _companions(log)
+    config = load_config(args.config)
+    gt_stamps, gt = read_tum(paths["gt"])
+    relations = read_relations(paths["relations"])
+    label_stamps, labels = read_labels(paths["labels"])
+    scans = list(read_scans(log))
+    stamps = np.array([s.stamp for s in scans])
+    if len(label_stamps) != len(scans) or np.abs(label_stamps - stamps).max() > 1e-3:
+        raise InputError(paths["labels"], "the mover labels do not belong to this log's scans")
+
+    # the baseline runs in a second process while this one runs the robust default (2 cores: half the time)
+    pool = baseline = base = None
+    if not args.no_baseline:
+        pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        baseline = pool.submit(run_trajectory, str(log), args.config, BASELINE_OVERRIDES)
+    try:
+        result = run_pipeline(str(log), config, progress=not args.no_progress)
+        detection = dynamic_detection(scans, result.poses, labels, config.matcher)
+        if baseline is not None:
+            base = baseline.result()
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+    odometry = np.array([se2.compose(s.odom_xyt(), se2.from_pose2(s.laser_offset)) for s in scans])
+    scores = {"odometry only": _scores(stamps, odometry, gt_stamps, gt, relations),
+              "robust default": _scores(result.stamps, result.poses, gt_stamps, gt, relations)}
+    trajectories = {"ground truth": gt, "robust default": result.poses}
+    if base is not None:
+        scores["L2, no edge policy"] = _scores(base[0], base[1], gt_stamps, gt, relations)
+        trajectories["L2, no edge policy"] = base[1]
+
+    out = Path(args.out)
+    # our own trajectory.png (ground truth and both estimates) replaces the run's
+    no_png = replace(result, config=replace(result.config, output=replace(result.config.output, png=False)))
+    with atomic_directory(out) as tmp:
+        write_outputs(no_png, tmp)
+        if base is not None:
+            write_tum(tmp / "trajectory_l2.tum", base[0], base[1])
+        grid = build_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
+                          resolution=config.output.map_resolution)
+        kf = result.keyframe_poses
+        plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories=trajectories,
+                            loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
+                            title="rsm-graph demo: simulated warehouse with moving people")
+        summary = {"log": str(log), "scores": scores,
+                   "dynamic_points": {**detection.__dict__, "f1": detection.f1()},
+                   "baseline_overrides": BASELINE_OVERRIDES if base is not None else None}
+        write_text(tmp / "demo.json", json.dumps(summary, indent=2) + "\n")
+    print("\n".join(_summary_lines(result.report, scores, detection, out)))
+    return 0

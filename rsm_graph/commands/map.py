@@ -1,0 +1,65 @@
+"""`rsm-graph map`: occupancy grid (PGM + YAML for map_server) and a PNG from a log and any trajectory."""
+from __future__ import annotations
+
+from ._logargs import add_log_arguments, open_log, skipped_note
+
+HELP = "build an occupancy grid (map.pgm + map.yaml) and map.png from a log and a TUM trajectory"
+DESCRIPTION = (HELP + ". Each scan is placed at the trajectory pose with the nearest stamp (within --tol); "
+               "scans without one are left out. The output folder is replaced atomically.")
+
+
+def add_arguments(parser) -> None:
+    add_log_arguments(parser)
+    parser.add_argument("trajectory", metavar="TRAJ.tum", help="poses for the scans (TUM), e.g. from `run`")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced as a whole)")
+    parser.add_argument("--resolution", type=float, default=0.05, help="cell size (m)")
+    parser.add_argument("--frame", choices=("base", "laser"), default="base",
+                        help="whether the trajectory holds robot (base) poses or laser poses")
+    parser.add_argument("--tol", type=float, default=1e-3, help="stamp matching tolerance (s)")
+    parser.add_argument("--scan-step", type=int, default=1, help="use every k-th matched scan")
+    parser.add_argument("--beam-step", type=int, default=1, help="use every k-th beam")
+    parser.add_argument("--max-range", type=float, help="clip beams to this range (m)")
+    parser.add_argument("--title", help="PNG title (default: the log name)")
+
+
+def main(args) -> int:
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..atomic import atomic_directory
+    from ..errors import RsmError
+    from ..io.mapfile import write_map
+    from ..io.occupancy import build_grid
+    from ..io.plot import plot_trajectory_png
+    from ..io.tum import read_tum
+    from ..metrics import nearest_index
+
+    if not args.resolution > 0 or args.scan_step < 1 or args.beam_step < 1 or not args.tol >= 0:
+        raise RsmError("--resolution must be > 0, --tol >= 0, --scan-step and --beam-step >= 1")
+    stamps, poses = read_tum(args.trajectory)
+    reader = open_log(args)
+    used_scans, used_poses, total = [], [], 0
+    for scan in reader:
+        total += 1
+        i = int(nearest_index(stamps, [scan.stamp], args.tol)[0])
+        if i >= 0:
+            used_scans.append(scan)
+            used_poses.append(poses[i])
+    if not used_scans:
+        raise RsmError(f"no scan of {args.log} has a pose in {args.trajectory} within {args.tol:g} s "
+                       f"(log stamps {reader.stats.format}; first trajectory stamp {stamps[0]!r})")
+    grid = build_grid(np.array(used_poses), used_scans, resolution=args.resolution, frame=args.frame,
+                      scan_step=args.scan_step, beam_step=args.beam_step, max_range=args.max_range)
+    with atomic_directory(args.out) as tmp:
+        write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
+        plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={Path(args.trajectory).name: poses},
+                            title=args.title or Path(args.log).name)
+    h, w = grid.shape
+    print(f"map {w}x{h} cells at {args.resolution:g} m from {len(used_scans)} of {total} scans "
+          f"-> {args.out}/map.pgm, map.yaml, map.png")
+    note = skipped_note(reader)
+    if note:
+        print(note, file=sys.stderr)
+    return 0

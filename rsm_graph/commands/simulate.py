@@ -1,0 +1,51 @@
+"""`rsm-graph simulate WORLD`: a simulated LiDAR log with ground truth, relations and mover labels."""
+from __future__ import annotations
+
+HELP = "simulate a robot with a 2D LiDAR in a world (CARMEN log + ground truth + relations + mover labels)"
+DESCRIPTION = (
+    "Drive the world's route with a ray-cast 2D LiDAR and drifting wheel odometry among moving people, "
+    "vehicles, doors and crowds, and write NAME.clf.gz (CARMEN), NAME.gt.tum (laser ground truth), "
+    "NAME.gt_base.tum, NAME.relations (Freiburg format, for 'rsm-graph eval') and NAME.movers.txt.gz "
+    "(per scan, the beams that hit a moving body). The same seed and config write the same bytes. "
+    "WORLD is a built-in name (office, warehouse, corridor) or a YAML/JSON world file.")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("world", metavar="WORLD", help="built-in world name or world file (.yaml/.json)")
+    parser.add_argument("--out", default=".", metavar="DIR", help="output folder")
+    parser.add_argument("--name", default=None, help="output file stem (default: the world's name)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (noise, odometry, crowd layout)")
+    parser.add_argument("--config", default=None, metavar="FILE",
+                        help="YAML with simulation settings (keys of SimConfig: lidar, motion, odometry, ...)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="stop after S seconds (default: the whole route)")
+    parser.add_argument("--no-movers", action="store_true", help="a static world (no people, vehicles, doors)")
+
+
+def main(args) -> int:
+    from dataclasses import replace
+
+    from ..config import from_dict, load_yaml
+    from ..errors import RsmError
+    from ..sim.simulate import SimConfig, simulate
+    from ..sim.world import load_world
+
+    config = from_dict(SimConfig, load_yaml(args.config)) if args.config else SimConfig()
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise RsmError(f"--duration must be > 0, got {args.duration}")
+        config = replace(config, duration=args.duration)
+    if args.no_movers:
+        config = replace(config, movers=False)
+    world = load_world(args.world)
+    log, paths = simulate(world, config, seed=args.seed, out_dir=args.out, name=args.name or world.name)
+    on = log.on_mover.sum(axis=1)
+    returns = (log.ranges < config.lidar.range_max).sum(axis=1)
+    share = on / (returns + (returns == 0))
+    print(f"simulated {len(log.stamps)} scans ({log.stamps[-1] - log.stamps[0]:.1f} s at {config.lidar.rate_hz:g} Hz, "
+          f"{config.lidar.beams} beams over {config.lidar.fov_deg:g}°) in world {world.name!r}, seed {args.seed}")
+    print(f"returns from moving bodies: {100 * share.mean():.1f} % on average, {100 * share.max():.1f} % at most; "
+          f"{len(log.slips)} wheel-slip events; {len(log.relations)} relations")
+    for what, path in paths.items():
+        print(f"  {what:10s} {path}")
+    return 0

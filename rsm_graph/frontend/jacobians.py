@@ -1,0 +1,61 @@
+"""Residual rows and their analytic SE(2) Jacobians under right perturbation T ∘ Exp(ξ), ξ = (vx, vy, ω).
+
+Every correspondence becomes one scalar row r = nᵀ(R p + t − q): point-to-line uses the target normal n;
+point-to-point is the same with two rows n = (1, 0) and (0, 1). With T ∘ Exp(ξ) the moved point is
+R (p + v + ω J p) + t to first order (J = 90° rotation), so
+
+    ∂r/∂v = nᵀ R,    ∂r/∂ω = nᵀ R J p = nᵀ J (R p).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_EX = np.array([1.0, 0.0])
+_EY = np.array([0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Rows:
+    """Residual rows: which source point each row belongs to, its direction n and target point q."""
+    point: np.ndarray    # (R,) source index
+    normal: np.ndarray   # (R, 2)
+    target: np.ndarray   # (R, 2)
+
+
+def build_rows(src_idx, tgt_idx, target_points, target_normals, use_line) -> Rows:
+    """One row per line-like correspondence (``use_line`` True), two rows per point-to-point one."""
+    use_line = np.asarray(use_line, dtype=bool)
+    if use_line.all():   # the common case: skip the point-to-point expansion entirely
+        return Rows(point=src_idx, normal=target_normals[tgt_idx], target=target_points[tgt_idx])
+    li, pi = src_idx[use_line], src_idx[~use_line]
+    lt, pt = tgt_idx[use_line], tgt_idx[~use_line]
+    n_p = len(pi)
+    point = np.concatenate([li, pi, pi])
+    normal = np.concatenate([target_normals[lt], np.tile(_EX, (n_p, 1)), np.tile(_EY, (n_p, 1))])
+    tq = np.concatenate([target_points[lt], target_points[pt], target_points[pt]])
+    return Rows(point=point, normal=normal, target=tq)
+
+
+def residuals_and_jacobian(pose, source: np.ndarray, rows: Rows):
+    """Residuals (R,) and Jacobian (R, 3) of every row at ``pose`` = (x, y, θ) (target_T_source)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    p = source[rows.point]
+    rp = np.empty_like(p)
+    rp[:, 0] = c * p[:, 0] - s * p[:, 1]
+    rp[:, 1] = s * p[:, 0] + c * p[:, 1]
+    n = rows.normal
+    e = rp + pose[:2] - rows.target
+    r = n[:, 0] * e[:, 0] + n[:, 1] * e[:, 1]
+    jac = np.empty((len(r), 3))
+    # nᵀ R = (R ᵀ n)ᵀ
+    jac[:, 0] = c * n[:, 0] + s * n[:, 1]
+    jac[:, 1] = -s * n[:, 0] + c * n[:, 1]
+    # nᵀ J (R p) with J (a, b) = (−b, a)
+    jac[:, 2] = -n[:, 0] * rp[:, 1] + n[:, 1] * rp[:, 0]
+    return r, jac
+
+
+def residuals(pose, source: np.ndarray, rows: Rows) -> np.ndarray:
+    return residuals_and_jacobian(pose, source, rows)[0]

@@ -1,0 +1,237 @@
+"""``match_scans``: robust SE(2) scan matching.
+
+    guess ──► [correlative search, only if needed] ──► IRLS Gauss–Newton loop:
+        transform source ─► k-d tree correspondences (gate ↓ annealed, trimmed)
+        ─► residual rows (point-to-line / point-to-point) ─► scale σ̂ (MAD or EM)
+        ─► weights w = ψ(s)/s (or EM responsibilities) × prior ─► solve JᵀWJ ξ = −JᵀWr
+        ─► T ← T ∘ Exp(ξ)   (the increment is composed on the right of the *current* estimate)
+    ──► final evaluation at the solution: inliers, covariance (calibrated), conditioning, degeneracy.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from .. import se2
+from . import kernels, mixture
+from .config import MatchConfig
+from .correspondences import Target, check_points, find_correspondences, prepare_target
+from .covariance import UNINFORMATIVE, conditioning, covariance, hessian
+from .jacobians import build_rows, residuals_and_jacobian
+from .result import MatchResult
+
+_DEFAULT = MatchConfig()
+
+
+def _guess_vector(initial_guess) -> np.ndarray:
+    if initial_guess is None:
+        return np.zeros(3)
+    v = se2.from_pose2(initial_guess)
+    if v.shape != (3,) or not np.isfinite(v).all():
+        raise ValueError(f"initial_guess: expected a finite (x, y, theta), got {initial_guess!r}")
+    return v
+
+
+def _prior(prior_weights, n: int) -> np.ndarray | None:
+    if prior_weights is None:
+        return None
+    w = np.asarray(prior_weights, dtype=float)
+    if w.shape != (n,):
+        raise ValueError(f"prior_weights: expected shape ({n},), got {w.shape}")
+    if not np.isfinite(w).all() or (w < 0).any() or (w > 1).any():
+        raise ValueError("prior_weights: values must be finite and in [0, 1]")
+    return w
+
+
+class _Evaluation:
+    """Correspondences, residual rows and per-point robust weights at one pose."""
+
+    def __init__(self, pose, source, target: Target, gate, cfg: MatchConfig, prior, em_state):
+        moved = se2.transform_points(pose, source)
+        corr = find_correspondences(moved, target, gate, cfg.keep_ratio)
+        use_line = (target.has_normal[corr.tgt] if cfg.metric == "point_to_line"
+                    else np.zeros(len(corr.tgt), dtype=bool))
+        self.rows = build_rows(corr.src, corr.tgt, target.points, target.normals, use_line)
+        self.r, self.jac = residuals_and_jacobian(pose, source, self.rows)
+        n = len(source)
+        self.matched = corr.src
+        # per-point residual magnitude and row dimension (1 line row or 2 point rows)
+        if len(self.rows.point) == len(corr.src):   # only line rows, in correspondence order
+            m, d = np.abs(self.r), 1
+            self.mag = np.zeros(n)
+            self.mag[corr.src] = m
+            self.dim = np.ones(n, dtype=int)
+        else:
+            self.dim = np.bincount(self.rows.point, minlength=n)
+            self.mag = np.sqrt(np.bincount(self.rows.point, weights=self.r * self.r, minlength=n))
+            m, d = self.mag[corr.src], self.dim[corr.src]
+        if cfg.kernel == "em":
+            sigma2, pi = em_state
+            if sigma2 is None:   # first iteration: start EM from the robust scale
+                sigma2 = kernels.mad_sigma(self.r, cfg.min_sigma) ** 2
+            gamma = mixture.responsibilities(m, d, sigma2, pi, gate)
+            sigma2, pi = mixture.m_step(m, d, gamma, cfg.min_sigma)
+            self.em_state = (sigma2, pi)
+            self.sigma = float(np.sqrt(sigma2))
+            w_pt = gamma
+        else:
+            self.em_state = em_state
+            self.sigma = (kernels.mad_sigma(self.r, cfg.min_sigma) if cfg.scale == "mad"
+                          else max(cfg.sigma, cfg.min_sigma))
+            c = cfg.k if cfg.k is not None else kernels.DEFAULT_K[cfg.kernel]
+            w_pt = kernels.weight(cfg.kernel, m / self.sigma, c)
+        point_w = np.zeros(n)
+        point_w[corr.src] = w_pt
+        if prior is not None:
+            point_w *= prior
+        self.point_weights = point_w
+        self.w = point_w[self.rows.point]
+        self.cost = float(np.sum(self.w * self.r * self.r))
+
+    def step(self) -> np.ndarray | None:
+        """Gauss–Newton increment ξ (x, y, θ), or None if the rows cannot determine one."""
+        if np.count_nonzero(self.w > 0) < 3:
+            return None
+        h = hessian(self.jac, self.w)
+        g = self.jac.T @ (self.w * self.r)
+        # a tiny Levenberg damping keeps unobservable directions (corridors) at the current value
+        damp = 1e-9 * max(np.trace(h), 1e-12)
+        try:
+            xi = -np.linalg.solve(h + damp * np.eye(3), g)
+        except np.linalg.LinAlgError:
+            return None
+        return xi if np.isfinite(xi).all() else None
+
+
+def _retract(pose, xi) -> np.ndarray:
+    """pose ∘ Exp(ξ) for one pose in scalar math (se2.compose/exp handle stacks and cost more here)."""
+    w = float(xi[2])
+    if abs(w) < 1e-9:
+        a, b = 1.0 - w * w / 6.0, w / 2.0
+    else:
+        a, b = math.sin(w) / w, (1.0 - math.cos(w)) / w
+    dx, dy = a * xi[0] - b * xi[1], b * xi[0] + a * xi[1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    th = math.remainder(pose[2] + w, 2.0 * math.pi)
+    return np.array([pose[0] + c * dx - s * dy, pose[1] + s * dx + c * dy, th])
+
+
+def _failed(pose, n, history, iterations, searched) -> MatchResult:
+    return MatchResult(pose=se2.to_pose2(pose), covariance=UNINFORMATIVE.copy(), inlier_ratio=0.0,
+                       condition_number=float("inf"), degenerate=True, weak_direction=None,
+                       converged=False, iterations=iterations, weights=np.zeros(n),
+                       dynamic=np.ones(n, dtype=bool), cost_history=tuple(history), searched=searched)
+
+
+def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched=False) -> MatchResult:
+    """The local IRLS Gauss–Newton loop from ``pose0`` and the final evaluation at its solution."""
+    pose = np.asarray(pose0, dtype=float).copy()
+    gate = cfg.max_correspondence_distance
+    history: list[float] = []
+    em_state = (None, 0.8)
+    converged = False
+    prev_cost = prev_eta = None
+    it = 0
+    for it in range(1, cfg.max_iterations + 1):
+        ev = _Evaluation(pose, source, target, gate, cfg, prior, em_state)
+        em_state = ev.em_state
+        xi = ev.step()
+        if xi is None:
+            return _failed(pose, len(source), history, it, searched)
+        history.append(ev.cost)
+        pose = _retract(pose, xi)
+        eta = len(ev.matched) / len(source)
+        at_final_gate = gate <= cfg.min_correspondence_distance
+        small = (np.hypot(xi[0], xi[1]) < cfg.tolerance_translation
+                 and abs(xi[2]) < cfg.tolerance_rotation)
+        flat = (prev_cost is not None and prev_cost > 0
+                and abs(prev_cost - ev.cost) / prev_cost < cfg.tolerance_cost
+                and abs(eta - prev_eta) < 1e-3)
+        if at_final_gate and (small or flat):
+            converged = True
+            if small and cfg.keep_ratio == 1.0:   # the last evaluation is (to 1e-4) at the solution
+                return _finish(pose, source, target, gate, cfg, prior, em_state, history, it, True,
+                               searched, ev)
+            break
+        prev_cost, prev_eta = ev.cost, eta
+        # anneal, and shrink at once to a few robust sigmas when the fit is already good (good guesses
+        # then converge in a handful of iterations; poor ones keep the wide gate while sigma is large)
+        gate = max(cfg.min_correspondence_distance, min(gate * cfg.anneal, cfg.gate_sigmas * ev.sigma))
+    return _finish(pose, source, target, gate, cfg, prior, em_state, history, it, converged, searched)
+
+
+def _finish(pose, source, target, gate, cfg, prior, em_state, history, iterations, converged, searched,
+            ev=None):
+    if ev is None:
+        # judged without trimming: trimming steers the iterations, but a trimmed point may be an inlier
+        final_cfg = cfg if cfg.keep_ratio == 1.0 else replace(cfg, keep_ratio=1.0)
+        ev = _Evaluation(pose, source, target, gate, final_cfg, prior, em_state)
+    n = len(source)
+    if np.count_nonzero(ev.w > 0) < 3:
+        return _failed(pose, n, history, iterations, searched)
+    inlier = np.zeros(n, dtype=bool)
+    tau = min(cfg.inlier_sigmas * ev.sigma, cfg.inlier_distance)
+    inlier[ev.matched] = ev.mag[ev.matched] <= tau * np.sqrt(ev.dim[ev.matched])
+    moved = se2.transform_points(pose, source)
+    used = ev.point_weights > 0
+    centre = np.average(moved[used], axis=0, weights=ev.point_weights[used])
+    # radius of gyration about the weighted centroid, measured in the source frame's rotation
+    length = float(np.sqrt(np.average(np.sum((moved[used] - centre) ** 2, axis=1),
+                                      weights=ev.point_weights[used])))
+    cov, sigma2, _ = covariance(ev.jac, ev.r, ev.w, ev.rows.point, length, cfg.covariance,
+                                cfg.covariance_block)
+    cond, degenerate, weak = conditioning(hessian(ev.jac, ev.w), length, cfg.degeneracy_condition)
+    if not (np.isfinite(pose).all() and np.isfinite(cov).all()):
+        return _failed(pose, n, history, iterations, searched)
+    dynamic = ~inlier
+    if prior is not None:
+        dynamic |= prior < 0.5
+    return MatchResult(pose=se2.to_pose2(pose), covariance=cov, inlier_ratio=float(inlier.mean()),
+                       condition_number=cond, degenerate=degenerate, weak_direction=weak,
+                       converged=converged, iterations=iterations, weights=ev.point_weights,
+                       dynamic=dynamic, cost_history=tuple(history), sigma=float(np.sqrt(sigma2)),
+                       searched=searched)
+
+
+def _better(a: MatchResult, b: MatchResult) -> bool:
+    """Is ``a`` a better solution than ``b``? More inliers first; convergence breaks near-ties."""
+    if a.inlier_ratio > b.inlier_ratio + 0.02:
+        return True
+    if a.inlier_ratio < b.inlier_ratio - 0.02:
+        return False
+    return a.converged and not b.converged
+
+
+def match_scans(source, target, initial_guess=None, config: MatchConfig | None = None,
+                prior_weights=None, *, initial_search: str | None = None) -> MatchResult:
+    """Estimate target_T_source, the pose that maps source-frame points into the target frame.
+
+    ``target`` may be an (M, 2) array or a :class:`~rsm_graph.frontend.correspondences.Target` from
+    :func:`prepare_target` (reuse one across many sources). ``initial_search`` overrides the config's
+    ``initial_search`` for this call (e.g. ``"always"`` when the caller knows its guess is poor).
+    Raises ValueError on malformed input; a failed match returns ``converged=False``, never NaN.
+    """
+    cfg = config or _DEFAULT
+    src = check_points(source, "source")
+    tgt = target if isinstance(target, Target) else prepare_target(target, cfg)
+    prior = _prior(prior_weights, len(src))
+    guess = _guess_vector(initial_guess)
+    mode = initial_search or cfg.initial_search
+    if mode not in ("auto", "always", "never"):
+        raise ValueError(f"initial_search: expected auto, always or never, got {mode!r}")
+    if mode == "always":
+        return refine(src, tgt, _search(src, tgt, guess, cfg), cfg, prior, searched=True)
+    local = refine(src, tgt, guess, cfg, prior)
+    if mode == "never" or (local.converged and local.inlier_ratio >= cfg.auto_min_inlier_ratio):
+        return local
+    searched = refine(src, tgt, _search(src, tgt, guess, cfg), cfg, prior, searched=True)
+    return searched if _better(searched, local) else local
+
+
+def _search(src, tgt: Target, guess, cfg: MatchConfig) -> np.ndarray:
+    from .correlative import correlative_search
+
+    return correlative_search(src, tgt.points, guess, cfg.search_window_xy, cfg.search_window_theta,
+                              cfg.search_resolution).pose

@@ -1,0 +1,156 @@
+"""Occupancy grids from poses and scans: log-odds ray casting, vectorised per scan.
+
+Each used beam marks the cell of its end point occupied and the cells it passes through free, once per
+scan (a cell crossed by ten beams of one scan is one observation, not ten). Free cells are sampled along
+each ray every ``resolution / 2``; the cell holding the end point is never also counted free. Beams that
+are not ``valid`` (no return) are skipped unless ``no_return_free`` is set, in which case they clear up
+to ``max_range``. Log-odds are clamped after every scan (so a cell that changed can change back).
+
+Grid layout: ``log_odds[row, col]`` with row 0 at the *lowest* y and ``origin`` the world (x, y) of the
+lower-left corner of cell (0, 0) — the ROS map_server convention, so the YAML origin is ``origin``.
+
+Speed: the work is O(beams × range / resolution) NumPy element operations; ``scan_step`` (use every k-th
+scan) and ``beam_step`` (every k-th beam) trade detail for time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..se2 import compose, from_pose2
+
+L_OCC = 0.85    # log-odds added for a hit   (p = 0.70)
+L_FREE = -0.4   # log-odds added for a pass  (p = 0.40)
+OCC_P, FREE_P = 0.6, 0.45
+L_CLAMP = 5.0   # |log-odds| bound (p within 0.0067 … 0.9933): keeps cells able to change their mind
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    log_odds: np.ndarray          # (H, W) float; 0 = unknown/never observed
+    observed: np.ndarray          # (H, W) bool: touched by at least one ray
+    resolution: float             # m per cell
+    origin: tuple[float, float]   # world (x, y) of the lower-left corner of cell (0, 0)
+
+    @property
+    def shape(self):
+        return self.log_odds.shape
+
+    def probability(self) -> np.ndarray:
+        """P(occupied) per cell (0.5 where unobserved)."""
+        return 1.0 / (1.0 + np.exp(-self.log_odds))
+
+    def trinary(self, occupied_thresh: float = OCC_P, free_thresh: float = FREE_P) -> np.ndarray:
+        """(H, W) int8: 1 occupied (p > occupied_thresh), 0 free (p < free_thresh), -1 unknown/unobserved.
+
+        The defaults make one hit (p 0.70) occupied and one clear pass (p 0.40) free; a cell hit once and
+        crossed twice (p 0.51) stays unknown. These are decision thresholds on our probabilities, not the
+        map_server YAML thresholds (which only interpret the 0/205/254 pixel values)."""
+        p = self.probability()
+        out = np.full(self.shape, -1, dtype=np.int8)
+        out[self.observed & (p > occupied_thresh)] = 1
+        out[self.observed & (p < free_thresh)] = 0
+        return out
+
+    def world_to_cell(self, xy) -> np.ndarray:
+        """(N, 2) world points → (N, 2) integer (row, col)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        col = np.floor((xy[:, 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((xy[:, 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        return np.column_stack([row, col])
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) of the grid, for plotting."""
+        h, w = self.shape
+        x0, y0 = self.origin
+        return x0, x0 + w * self.resolution, y0, y0 + h * self.resolution
+
+
+def _ray_ends(poses, scans, frame, beam_step, max_range, no_return_free):
+    """Per used scan: laser origin (2,), end points (k, 2), hit flags (k,)."""
+    out = []
+    for pose, scan in zip(poses, scans):
+        laser = compose(pose, from_pose2(scan.laser_offset)) if frame == "base" else np.asarray(pose, float)
+        r = scan.ranges[::beam_step]
+        a = scan.angles[::beam_step]
+        valid = scan.valid[::beam_step]
+        hit = valid.copy()
+        rr = np.where(valid, r, max_range if (no_return_free and max_range) else 0.0)
+        if max_range is not None:
+            hit &= r <= max_range
+            rr = np.minimum(rr, max_range)
+        use = rr > 0
+        ang = a[use] + laser[2]
+        ends = np.column_stack([laser[0] + rr[use] * np.cos(ang), laser[1] + rr[use] * np.sin(ang)])
+        out.append((laser[:2], ends, hit[use]))
+    return out
+
+
+def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "base", scan_step: int = 1,
+               beam_step: int = 1, max_range: float | None = None, no_return_free: bool = False,
+               margin: float = 1.0, l_occ: float = L_OCC, l_free: float = L_FREE,
+               clamp: float = L_CLAMP, max_cells: int = 64_000_000) -> OccupancyGrid:
+    """Occupancy grid of ``scans`` seen from ``poses`` ((N, 3) x, y, θ; one per scan).
+
+    ``frame='base'``: poses are robot poses and each scan's ``laser_offset`` is applied; ``'laser'``:
+    poses are already laser poses. ``max_range`` clips beams (the part beyond is neither free nor a hit).
+    """
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    if len(poses) != len(scans):
+        raise ValueError(f"build_grid: {len(poses)} poses for {len(scans)} scans")
+    if frame not in ("base", "laser"):
+        raise ValueError(f"build_grid: frame must be 'base' or 'laser', not {frame!r}")
+    if not resolution > 0 or scan_step < 1 or beam_step < 1:
+        raise ValueError("build_grid: resolution must be > 0 and the steps >= 1")
+    rays = _ray_ends(poses[::scan_step], list(scans)[::scan_step], frame, beam_step, max_range, no_return_free)
+    if not rays:
+        raise ValueError("build_grid: no scans")
+    pts = np.vstack([np.vstack([o[None, :], e]) for o, e, _h in rays])
+    lo = pts.min(axis=0) - margin
+    hi = pts.max(axis=0) + margin
+    lo = np.floor(lo / resolution) * resolution
+    w = int(math.ceil((hi[0] - lo[0]) / resolution))
+    h = int(math.ceil((hi[1] - lo[1]) / resolution))
+    if w * h > max_cells:
+        raise ValueError(f"build_grid: a {w}x{h} grid at {resolution} m exceeds {max_cells} cells; use a coarser "
+                         "resolution or max_range")
+    L = np.zeros(h * w, dtype=np.float64)
+    seen = np.zeros(h * w, dtype=bool)
+    last_hit = np.full(h * w, -1, dtype=np.int64)
+    inv = 1.0 / resolution
+    for k, (o, ends, hit) in enumerate(rays):
+        if len(ends) == 0:
+            continue
+        # in cell units, relative to the grid corner
+        oc = (o - lo) * inv
+        d = (ends - o) * inv
+        length = np.hypot(d[:, 0], d[:, 1])
+        # samples every half cell, strictly before the end point's cell: t = 0, ½, 1, … < length − ½
+        n = np.maximum(np.ceil(2.0 * length - 1.0).astype(np.int64), 0)
+        occ = _linear(ends[hit], lo, inv, w)
+        last_hit[occ] = k
+        total = int(n.sum())
+        if total:
+            scale = 0.5 / np.maximum(length, 1e-12)
+            ray = np.repeat(np.arange(len(n), dtype=np.int32), n)
+            t = np.arange(total, dtype=np.float32)
+            t -= np.repeat((np.cumsum(n) - n).astype(np.float32), n)
+            col = (oc[0] + t * (d[:, 0] * scale).astype(np.float32)[ray]).astype(np.int64)
+            row = (oc[1] + t * (d[:, 1] * scale).astype(np.float32)[ray]).astype(np.int64)
+            free = row * w + col
+            free = free[last_hit[free] != k]
+            # fancy assignment reads all old values before writing, so repeated cells update once
+            L[free] = np.maximum(L[free] + l_free, -clamp)
+            seen[free] = True
+        L[occ] = np.minimum(L[occ] + l_occ, clamp)
+        seen[occ] = True
+    return OccupancyGrid(L.reshape(h, w), seen.reshape(h, w), float(resolution), (float(lo[0]), float(lo[1])))
+
+
+def _linear(xy, lo, inv, w):
+    col = ((xy[:, 0] - lo[0]) * inv).astype(np.int64)
+    row = ((xy[:, 1] - lo[1]) * inv).astype(np.int64)
+    return row * w + col

@@ -1,0 +1,40 @@
+"""Scan preprocessing: range limits and voxel downsampling of the valid returns (laser frame)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    min_range: float = field(default=0.0, metadata=dict(
+        min=0.0, help="metres: returns at or below this are dropped (in addition to the sensor's range_min)"))
+    max_range: float | None = field(default=None, metadata=dict(
+        min=0.0, help="metres: returns at or beyond this are dropped (null: the sensor's range_max)"))
+    voxel: float = field(default=0.05, metadata=dict(
+        min=0.0, help="metres: keep one point (the centroid) per voxel of this size; 0 keeps every return"))
+    min_points: int = field(default=20, metadata=dict(
+        min=3, help="a scan with fewer usable points is not matched (its pose comes from odometry)"))
+
+
+def scan_points(scan, config: PreprocessConfig) -> np.ndarray:
+    """(k, 2) laser-frame points of the scan's valid returns inside the configured range limits."""
+    keep = np.asarray(scan.valid, dtype=bool) & (scan.ranges > config.min_range)
+    if config.max_range is not None:
+        keep &= scan.ranges < config.max_range
+    r = scan.ranges[keep]
+    a = scan.angles[keep]
+    return np.column_stack((r * np.cos(a), r * np.sin(a)))
+
+
+def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Centroid of the points in each occupied voxel; deterministic (voxels in sorted key order)."""
+    if voxel <= 0 or len(points) == 0:
+        return points
+    cells = np.floor(points / voxel).astype(np.int64)
+    _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    sums = np.zeros((len(counts), 2))
+    np.add.at(sums, inverse, points)
+    return sums / counts[:, None]

@@ -1,0 +1,94 @@
+"""Scoring a run on a simulated log: trajectory error against the ground truth, and the front end's
+dynamic-point labels against the simulator's per-beam mover labels.
+
+The dynamic-point check replays what the front end does on every ``step``-th scan: the temporal
+persistence filter (fed with the *estimated* poses, as a running system would be) gives prior weights,
+then ``match_scans`` against the previous replayed scan, guessed from the estimate, marks
+``MatchResult.dynamic``. Every valid beam is one point (no downsampling), so each flag compares
+directly with the beam's label.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import se2
+
+#: the plain pipeline the robust default is compared with: L2 in the matcher and in the back end, and
+#: no edge policy (every match enters the graph with its own covariance, whatever its quality)
+BASELINE_OVERRIDES = {"matcher": {"kernel": "l2"}, "backend": {"kernel": "none"}, "edge_policy": {"enabled": False}}
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Precision / recall of the dynamic-point flags over the evaluated beams."""
+
+    precision: float
+    recall: float
+    true_positives: int
+    false_positives: int
+    false_negatives: int
+    scans: int
+    points: int
+    mover_points: int
+
+    def f1(self) -> float:
+        p, r = self.precision, self.recall
+        return 2 * p * r / (p + r) if p + r > 0 else float("nan")
+
+
+def detection_scores(flags: np.ndarray, truth: np.ndarray, scans: int = 0) -> Detection:
+    """Precision and recall of boolean ``flags`` against boolean ``truth`` (same shape)."""
+    flags, truth = np.asarray(flags, bool), np.asarray(truth, bool)
+    tp = int(np.count_nonzero(flags & truth))
+    fp = int(np.count_nonzero(flags & ~truth))
+    fn = int(np.count_nonzero(~flags & truth))
+    return Detection(precision=tp / (tp + fp) if tp + fp else float("nan"),
+                     recall=tp / (tp + fn) if tp + fn else float("nan"), true_positives=tp,
+                     false_positives=fp, false_negatives=fn, scans=scans, points=int(flags.size),
+                     mover_points=int(np.count_nonzero(truth)))
+
+
+def frontend_dynamic_flags(scans, poses: np.ndarray, match_config, step: int = 3):
+    """Replay the front end on every ``step``-th scan; yield (scan index, valid-beam mask, dynamic flags).
+
+    ``poses`` (N, 3) are the estimated world_T_laser of every scan (e.g. a run's trajectory).
+    """
+    from ..frontend.matcher import match_scans
+    from ..frontend.persistence import PersistenceFilter
+
+    persistence = PersistenceFilter(match_config.persistence)
+    prev = None
+    for k in range(0, len(scans), step):
+        scan = scans[k]
+        pts = scan.points()
+        prior = persistence.update(pts, poses[k]).weights if len(pts) else None
+        if prev is not None and len(pts) >= 10 and len(prev[1]) >= 10:
+            guess = se2.between(poses[prev[0]], poses[k])
+            res = match_scans(pts, prev[1], guess, match_config, prior_weights=prior)
+            yield k, np.asarray(scan.valid, bool), np.asarray(res.dynamic, bool)
+        prev = (k, pts)
+
+
+def dynamic_detection(scans, poses: np.ndarray, labels: np.ndarray, match_config, step: int = 3) -> Detection:
+    """Score the front end's dynamic flags against ``labels`` (N, B): True where a beam hit a mover."""
+    flags, truth, n = [], [], 0
+    for k, valid, dyn in frontend_dynamic_flags(scans, poses, match_config, step):
+        flags.append(dyn)
+        truth.append(labels[k][valid])
+        n += 1
+    if not flags:
+        return detection_scores(np.zeros(0, bool), np.zeros(0, bool))
+    return detection_scores(np.concatenate(flags), np.concatenate(truth), scans=n)
+
+
+def run_trajectory(log_path: str, config_path: str | None = None, overrides: dict | None = None):
+    """Run the pipeline (config file + ``overrides``) without writing outputs: (stamps, poses, report).
+
+    Plain arrays and dicts only, so that it can run in a worker process.
+    """
+    from ..pipeline import load_config, run_pipeline
+
+    result = run_pipeline(log_path, load_config(config_path, overrides), progress=False)
+    return result.stamps, result.poses, result.report

@@ -1,0 +1,317 @@
+"""Optimise a 2D pose graph with a robust kernel on its loop closures, in GTSAM.
+
+Odometry edges (|i − j| = 1) keep their plain Gaussian noise: the outlier protocols never corrupt them and
+the robust kernels and GNC treat them as known inliers. Loop closures get ``noiseModel.Robust`` with the
+chosen mEstimator, all built through :mod:`rsm_graph.backend.noise` (shared with the SLAM pipeline).
+The first pose is anchored by a prior at its initial value.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import se2
+from ..backend import noise
+
+# χ²(3) quantile at 99 %: the acceptance gate on squared whitened loop-closure residuals
+CHI2_3DOF_99 = 11.344866730144373
+CHI2_3DOF_MEDIAN = 2.3659738843753377
+
+
+ACCEPTANCE_RULE = (
+    "a loop closure is accepted when its final weight is >= 0.5: the kernel's weight w(r) at its whitened "
+    "residual r for M-estimators (so L2 accepts everything), the GNC weight for GNC, and membership of the "
+    "final least-squares set for the screened method")
+
+
+@dataclass(frozen=True)
+class Solution:
+    ids: list               # vertex ids, sorted
+    poses: np.ndarray       # (N, 3) optimised poses in ids order
+    iterations: int         # LM iterations (summed over stages / GNC inner solves)
+    seconds: float
+    lc_index: np.ndarray    # indices into graph.edges of the loop closures
+    lc_residual2: np.ndarray  # squared whitened residual of each loop closure at the solution
+    lc_weight: np.ndarray   # final weight in [0, 1] of each loop closure (kernel weight, or GNC weight)
+    lc_accepted: np.ndarray  # bool: the method's verdict on each loop closure (see ACCEPTANCE_RULE)
+
+
+def whitened_residual2(graph, ids, poses, edge_index) -> np.ndarray:
+    """Squared Mahalanobis norm eᵀ I e of e = Log(z⁻¹ ∘ (T_i⁻¹ T_j)) for the given edges (GTSAM's error)."""
+    ij, z, info = graph.arrays()
+    ij, z, info = ij[edge_index], z[edge_index], info[edge_index]
+    pos = np.searchsorted(np.asarray(ids), ij)
+    pred = se2.between(poses[pos[:, 0]], poses[pos[:, 1]])
+    e = se2.log(se2.between(z, pred))
+    return np.einsum("ni,nij,nj->n", e, info, e)
+
+
+class FactorBank:
+    """Everything GTSAM needs per edge, built once and reused by every stage and method on one graph.
+
+    Graphs repeat a handful of information matrices, so each noise model is built once per (matrix, kernel).
+    """
+
+    def __init__(self, graph):
+        self.graph = graph
+        self.odometry = graph.odometry_mask()
+        self._measured = [se2.to_pose2(e.measurement) for e in graph.edges]
+        self._models: dict = {}
+
+    def _model(self, info: np.ndarray, kernel: str, constant):
+        key = (info.tobytes(), kernel, constant)
+        m = self._models.get(key)
+        if m is None:
+            m = noise.robust(noise.from_information(info), kernel, constant)
+            self._models[key] = m
+        return m
+
+    def factor_graph(self, anchor_id: int, anchor_pose, kernel: str = "none", constant=None, subset=None):
+        """(NonlinearFactorGraph, loop-closure factor indices); factor 0 is a prior fixing the anchor."""
+        import gtsam
+
+        fg = gtsam.NonlinearFactorGraph()
+        fg.add(gtsam.PriorFactorPose2(anchor_id, se2.to_pose2(anchor_pose),
+                                      gtsam.noiseModel.Isotropic.Sigma(3, 1e-6)))
+        lc_factors = []
+        edges = self.graph.edges
+        for k in (range(len(edges)) if subset is None else subset):
+            e = edges[k]
+            odo = self.odometry[k]
+            if not odo:
+                lc_factors.append(fg.size())
+            model = self._model(e.information, "none" if odo else kernel, None if odo else constant)
+            fg.add(gtsam.BetweenFactorPose2(e.i, e.j, self._measured[k], model))
+        return fg, np.array(lc_factors, dtype=int)
+
+
+def to_values(ids, poses):
+    import gtsam
+
+    values = gtsam.Values()
+    for k, p in zip(ids, poses):
+        values.insert(int(k), gtsam.Pose2(float(p[0]), float(p[1]), float(p[2])))
+    return values
+
+
+def values_to_array(values) -> np.ndarray:
+    """(N, 3) poses in key order (= sorted ids)."""
+    import gtsam
+
+    return np.asarray(gtsam.utilities.extractPose2(values), dtype=float).reshape(-1, 3)
+
+
+def lm_params(max_iterations: int = 100, rel_tol: float = 1e-5, abs_tol: float = 1e-5):
+    import gtsam
+
+    p = gtsam.LevenbergMarquardtParams()
+    p.setMaxIterations(max_iterations)
+    p.setRelativeErrorTol(rel_tol)
+    p.setAbsoluteErrorTol(abs_tol)
+    return p
+
+
+# ----------------------------------------------------------------------------------------------------
+# Methods
+
+GNC_LOSSES = {"gnc-tls": "TLS", "gnc-gm": "GM"}
+ALIASES = {"l2": "none", "gm": "geman_mcclure", "geman-mcclure": "geman_mcclure"}
+
+
+@dataclass(frozen=True)
+class Method:
+    """One way of optimising a graph with outliers. ``label`` is what tables and JSON call it."""
+    label: str
+    kernel: str = "none"          # mEstimator on loop closures (noise.KERNELS)
+    constant: float | None = None  # kernel constant in whitened units (None: noise.KERNEL_DEFAULTS)
+    gnc: str | None = None        # "TLS" | "GM": GncLMOptimizer, odometry + prior as known inliers
+    screened: bool = False        # our method: support pre-screen → robust stage → gated L2 refinement
+
+
+def parse_method(text: str) -> Method:
+    """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``,
+    ``screened-gnc-tls``."""
+    name, _, const = text.strip().lower().partition(":")
+    constant = None
+    if const:
+        try:
+            constant = float(const)
+        except ValueError:
+            raise ValueError(f"method {text!r}: kernel constant {const!r} is not a number") from None
+        if not constant > 0:
+            raise ValueError(f"method {text!r}: kernel constant must be > 0")
+    screened = name.startswith("screened")
+    base = name[len("screened"):].lstrip("-") if screened else name
+    if screened and not base:
+        base = "geman_mcclure"
+    base = ALIASES.get(base, base)
+    if base in GNC_LOSSES:
+        return Method(text.strip(), gnc=GNC_LOSSES[base], constant=constant, screened=screened)
+    if base not in noise.KERNELS:
+        valid = ", ".join(sorted(set(noise.KERNELS) | set(ALIASES) | set(GNC_LOSSES)))
+        raise ValueError(f"unknown method {text!r}; valid: {valid}, and screened[-KERNEL] (our method)")
+    return Method(text.strip(), kernel=base, constant=constant, screened=screened)
+
+
+@dataclass(frozen=True)
+class ScreenConfig:
+    support_radius: int = 10        # LCs whose endpoints both lie within this many poses support each other
+    min_support_fraction: float = 0.2  # below this, the robust stage sees every loop closure
+    loose_gate: float = 44.6        # χ²(3) at 1 − 1e-9: drops only the wildly inconsistent edges
+    false_rejections: float = 0.01  # expected inliers wrongly rejected per graph: the final gate is the
+                                    # χ²(3) quantile at 1 − this / (number of loop closures), × scale
+    max_rounds: int = 4             # L2 re-gating rounds until the accepted set is stable
+    stage_iterations: int = 30      # LM iterations of the robust stage
+    stage_tol: float = 1e-3         # its relative/absolute error tolerance
+
+
+def supported(graph, lc_index, radius: int) -> np.ndarray:
+    """Loop closures with another loop closure within ``radius`` poses at both ends (either direction).
+
+    Real loop closures come in runs along a revisited stretch — (i+m, j+m) forwards or (i+m, j−m) against
+    the earlier direction — so in the (min id, max id) plane they have neighbours; a random wrong edge
+    almost never does. Mutually consistent groups pass this test and are left to the robust stage.
+    """
+    from scipy.spatial import cKDTree
+
+    ij, _, _ = graph.arrays()
+    pts = np.sort(ij[lc_index], axis=1).astype(float)
+    if len(pts) < 2:
+        return np.zeros(len(pts), dtype=bool)
+    pairs = cKDTree(pts).query_pairs(radius, p=np.inf, output_type="ndarray")
+    out = np.zeros(len(pts), dtype=bool)
+    out[pairs.ravel()] = True
+    return out
+
+
+def _lm(fg, values, params):
+    import gtsam
+
+    opt = gtsam.LevenbergMarquardtOptimizer(fg, values, params)
+    result = opt.optimize()
+    return result, int(opt.iterations())
+
+
+def _gnc(fg, values, loss: str, known_inliers, threshold: float | None, base_params):
+    import gtsam
+
+    p = gtsam.GncLMParams(base_params)
+    p.setLossType(gtsam.GncLossType.TLS if loss == "TLS" else gtsam.GncLossType.GM)
+    p.setKnownInliers([int(k) for k in known_inliers])
+    opt = gtsam.GncLMOptimizer(fg, values, p)
+    # GTSAM compares the factor error ½ rᵀr with the threshold, so χ² quantiles are halved.
+    opt.setInlierCostThresholds(0.5 * (CHI2_3DOF_99 if threshold is None else threshold))
+    result = opt.optimize()
+    return result, np.asarray(opt.getWeights(), dtype=float)
+
+
+def _kernel_weight(kernel: str, constant, r2: np.ndarray) -> np.ndarray:
+    est = noise.mestimator(kernel, constant)
+    if est is None:
+        return np.ones_like(r2)
+    return np.array([est.weight(float(np.sqrt(v))) for v in r2])
+
+
+def solve(graph, method: Method, initial=None, lm=None, screen: ScreenConfig = ScreenConfig(),
+          bank: FactorBank | None = None) -> Solution:
+    """Optimise ``graph`` with ``method``; ``initial`` = (ids, poses) or the odometry spanning tree.
+
+    ``bank`` lets several methods on the same graph share the per-edge GTSAM objects (its build time is
+    then not charged to any of them; pass None to include it).
+    """
+    from .init import spanning_tree_poses
+
+    t0 = time.perf_counter()
+    lm = lm or lm_params()
+    bank = bank or FactorBank(graph)
+    ids, p0 = initial if initial is not None else spanning_tree_poses(graph)
+    lc_index = np.nonzero(~bank.odometry)[0]
+    odo_index = np.nonzero(bank.odometry)[0]
+    values = to_values(ids, p0)
+    if method.screened:
+        poses, iterations, accepted = _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, screen)
+    elif method.gnc:
+        fg, lc_factors = bank.factor_graph(ids[0], p0[0])
+        known = np.setdiff1d(np.arange(fg.size()), lc_factors)
+        result, w = _gnc(fg, values, method.gnc, known, method.constant, lm)
+        poses = values_to_array(result)
+        weight = w[lc_factors]
+        iterations = -1  # GncLMOptimizer does not expose its iteration count
+    else:
+        fg, _ = bank.factor_graph(ids[0], p0[0], method.kernel, method.constant)
+        result, iterations = _lm(fg, values, lm)
+        poses = values_to_array(result)
+    r2 = whitened_residual2(graph, ids, poses, lc_index)
+    if method.screened:
+        weight = accepted.astype(float)
+    elif not method.gnc:
+        weight = _kernel_weight(method.kernel, method.constant, r2)
+    return Solution(ids=list(ids), poses=poses, iterations=int(iterations), seconds=time.perf_counter() - t0,
+                    lc_index=lc_index, lc_residual2=r2, lc_weight=weight, lc_accepted=weight >= 0.5)
+
+
+def _stage(bank, ids, anchor, values, subset, kernel, constant, params):
+    fg, _ = bank.factor_graph(ids[0], anchor, kernel, constant, subset=subset)
+    result, it = _lm(fg, values, params)
+    return result, values_to_array(result), it
+
+
+def _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, cfg: ScreenConfig):
+    """Our method, in four steps (each on a sparse graph, which is what makes it fast):
+
+    1. support screen: only loop closures with a neighbour (see :func:`supported`) enter a first robust
+       solve — isolated random edges, which add fill-in and pull hardest, are left out;
+    2. loose gate: every loop closure is checked against that estimate (r² ≤ ``loose_gate`` × scale);
+    3. a robust solve (same kernel) on odometry + the loose-gated set, warm-started;
+    4. strict gate relative to the robust scale of the residuals (r² ≤ ``gate`` × scale), then plain L2
+       on the accepted set, re-gated until the set is stable — so with no outlier left the answer is the
+       outlier-free least-squares optimum, not a kernel-biased one.
+    """
+    graph = bank.graph
+    sup = supported(graph, lc_index, cfg.support_radius)
+    if not len(sup) or sup.mean() < cfg.min_support_fraction:
+        sup = np.ones(len(lc_index), dtype=bool)
+    kernel = method.kernel if method.kernel != "none" else "geman_mcclure"
+    stage = lm_params(cfg.stage_iterations, cfg.stage_tol, cfg.stage_tol)
+    anchor = p0[0]
+    subset = np.sort(np.concatenate([odo_index, lc_index[sup]]))
+    values, poses, iterations = _stage(bank, ids, anchor, values, subset, kernel, method.constant, stage)
+    r2 = whitened_residual2(graph, ids, poses, lc_index)
+    loose = r2 <= cfg.loose_gate * max(1.0, residual_scale(r2[sup]))
+    subset = np.sort(np.concatenate([odo_index, lc_index[loose]]))
+    values, poses, it = _stage(bank, ids, anchor, values, subset, kernel, method.constant, stage)
+    iterations += it
+    r2 = whitened_residual2(graph, ids, poses, lc_index)
+    scale = residual_scale(r2[loose])
+    gate = _chi2_3dof_quantile(1.0 - cfg.false_rejections / max(len(lc_index), 1))
+    accepted = r2 <= gate * scale
+    for _ in range(cfg.max_rounds):
+        subset = np.sort(np.concatenate([odo_index, lc_index[accepted]]))
+        values, poses, it = _stage(bank, ids, anchor, values, subset, "none", None, lm)
+        iterations += it
+        r2 = whitened_residual2(graph, ids, poses, lc_index)
+        scale = residual_scale(r2[accepted])
+        new = r2 <= gate * scale
+        if np.array_equal(new, accepted):
+            break
+        accepted = new
+    return poses, iterations, accepted
+
+
+def _chi2_3dof_quantile(p: float) -> float:
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(p, 3))
+
+
+def residual_scale(r2: np.ndarray) -> float:
+    """Robust estimate of how far the stated information is off: median r² / median of χ²(3).
+
+    Benchmark graphs often state a conservative information (M3500's inliers have r² ≈ 0.03 instead of
+    ≈ 3), which makes a fixed χ² gate far too loose; the median is unaffected by a minority of outliers.
+    """
+    if not len(r2):
+        return 1.0
+    return float(np.median(r2) / CHI2_3DOF_MEDIAN)

@@ -1,0 +1,135 @@
+"""The pipeline end to end on a short slice of a real log, plus config loading and failure modes."""
+from __future__ import annotations
+
+import gzip
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rsm_graph import se2
+from rsm_graph.cli import main as cli
+from rsm_graph.errors import ConfigError, RsmError
+from rsm_graph.pipeline import PipelineConfig, load_config, run_pipeline
+
+NO_PICTURES = "output:\n  map: false\n  png: false\n"
+
+
+@pytest.fixture(scope="module")
+def short_log(shared_data, tmp_path_factory):
+    """The first 150 scans of the raw MIT CSAIL CARMEN log (a test input, outside the repo)."""
+    out = tmp_path_factory.mktemp("log") / "mit150.clf"
+    lines = []
+    with gzip.open(shared_data / "radish" / "mit-csail" / "mit-csail.clf.gz", "rt") as fh:
+        for line in fh:
+            if line.startswith("FLASER"):
+                lines.append(line)
+            if len(lines) == 150:
+                break
+    out.write_text("".join(lines))
+    return out
+
+
+def test_default_yaml_is_the_builtin_default(repo_root):
+    assert load_config(repo_root / "configs" / "default.yaml") == PipelineConfig()
+
+
+def test_config_errors_name_the_key_and_list_valid_keys(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("loop_closure:\n  radius: 3\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml: unknown config key loop_closure.radius; valid keys"
+                                          r".*search_radius"):
+        load_config(bad)
+    bad.write_text("backend:\n  kernel: huberr\n")
+    with pytest.raises(ConfigError, match="backend.kernel"):
+        load_config(bad)
+    bad.write_text("keyframes:\n  distance: fast\n")
+    with pytest.raises(ConfigError, match="keyframes.distance: expected a number"):
+        load_config(bad)
+
+
+def test_run_writes_every_output_with_one_pose_per_scan(short_log, tmp_path):
+    out = tmp_path / "out"
+    assert cli(["run", str(short_log), "--out", str(out), "--no-progress"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"trajectory.tum", "keyframes.tum", "graph.g2o", "map.pgm", "map.yaml", "trajectory.png",
+            "report.json"} <= names
+    traj = [l for l in (out / "trajectory.tum").read_text().splitlines() if not l.startswith("#")]
+    assert len(traj) == 150
+    report = json.loads((out / "report.json").read_text())
+    assert report["scans"] == 150
+    assert report["keyframes"] >= 2
+    assert set(report["timings_s"]) >= {"read", "matching", "loop_closure", "optimization", "outputs", "total"}
+    assert report["config"]["backend"]["kernel"] == "cauchy"
+    import gtsam
+
+    graph, initial = gtsam.readG2o(str(out / "graph.g2o"), False)
+    assert initial.size() == report["keyframes"]
+
+
+def test_two_runs_give_the_same_trajectory_and_match_relations(short_log, shared_data):
+    from rsm_graph.io.relations import read_relations
+    from rsm_graph.metrics import relation_error
+
+    cfg = load_config(overrides={"output": {"map": False, "png": False}})
+    a = run_pipeline(short_log, cfg, progress=False)
+    b = run_pipeline(short_log, cfg, progress=False)
+    np.testing.assert_array_equal(a.poses, b.poses)
+    assert len(a.stamps) == 150 and np.all(np.isfinite(a.poses))
+    rel = read_relations(shared_data / "radish" / "mit-csail" / "mit-csail.relations")
+    err = relation_error(a.stamps, a.poses, rel)
+    odo = relation_error(a.stamps, np.array([se2.from_pose2(s.odom) for s in _scans(short_log)]), rel)
+    assert err.n_used >= 40
+    # scan matching must beat raw odometry on the local relations of this slice (median-dominated)
+    assert err.rot_mean_deg < 0.6 * odo.rot_mean_deg, (err, odo)
+
+
+def _scans(path):
+    from rsm_graph.io.scans import read_scans
+
+    return list(read_scans(path))
+
+
+def test_too_short_log_is_a_clear_error_and_leaves_no_output(short_log, tmp_path, capsys):
+    one = tmp_path / "one.clf"
+    one.write_text(short_log.read_text().splitlines(keepends=True)[0])
+    out = tmp_path / "out"
+    assert cli(["run", str(one), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "too short to match" in err and err.count("\n") == 1
+    assert not out.exists()
+    assert [p for p in tmp_path.iterdir() if p.name.startswith(".out")] == []
+
+
+def test_failure_while_writing_leaves_previous_output_untouched(short_log, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("previous run")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(NO_PICTURES)
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("rsm_graph.io.g2o.write_g2o", boom)
+    assert cli(["run", str(short_log), "--config", str(cfg), "--out", str(out), "--no-progress"]) == 130
+    assert [p.name for p in out.iterdir()] == ["old.txt"]
+    assert [p for p in tmp_path.iterdir() if p.name.startswith(".out")] == []
+
+
+def test_entry_point_bad_config_is_one_line_without_traceback(short_log, tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("edge_policy:\n  min_inlier_ratio: 2\n")
+    proc = subprocess.run([sys.executable, "-m", "rsm_graph.cli", "run", str(short_log), "--config", str(cfg),
+                           "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "edge_policy.min_inlier_ratio" in proc.stderr and proc.stderr.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_log_is_a_clear_error(tmp_path, capsys):
+    assert cli(["run", str(tmp_path / "nope.bag"), "--out", str(tmp_path / "o")]) == 2
+    assert "no such file" in capsys.readouterr().err
