@@ -6,7 +6,8 @@
 For each log: raw odometry (baseline, same run), the full pipeline (configs/default.yaml), odometry-only
 mode (loop closures off), kernels none / Huber / Tukey and the edge policy off. Errors are the relation
 metric of Kümmerle et al. 2009 (mean ± std of |translation| and |rotation| over all relations);
-"x real time" is the log's duration divided by the pipeline's wall time on this machine (one process).
+"x real" is the log's duration divided by the pipeline's CPU time (one process, one core; the wall time
+is shown too and is larger when other jobs share the machine).
 Published numbers for comparison: Kümmerle et al. 2009 (scan matching) and Hess et al. 2016 (Cartographer).
 """
 from __future__ import annotations
@@ -68,7 +69,7 @@ def main(argv=None) -> int:
     variants = ["full", "odometry-only"] if args.quick else args.variants.split(",")
     rows = []
     header = (f"{'log':10s} {'variant':16s} {'trans m':>16s} {'rot deg':>14s} {'loops':>5s} {'wall s':>7s} "
-              f"{'x real':>6s}  vs bar")
+              f"{'cpu s':>7s} {'x real':>6s}  vs bar")
     print(header)
     for name in logs:
         log = data / name / f"{name}.orig.bag"
@@ -79,15 +80,15 @@ def main(argv=None) -> int:
         e = relation_error(st, od, rel)
         (po, kum, carto) = PUBLISHED[name]
         print(f"{name:10s} {'raw odometry':16s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
-              f"{e.rot_std_deg:5.3f} {'':>5s} {'':>7s} {'':>6s}  published {po[0]} m / {po[1]}°")
+              f"{e.rot_std_deg:5.3f} {'':>5s} {'':>7s} {'':>7s} {'':>6s}  published {po[0]} m / {po[1]}°")
         todo = [(v, VARIANTS[v]) for v in variants]
         if args.beam_spacing:
             todo.append(("full, 1.0° beams", {"sensor": {"beam_spacing_deg": 1.0}}))
         for label, overrides in todo:
             cfg = load_config(per_log if per_log.exists() else REPO / "configs" / "default.yaml", overrides)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = run_pipeline(log, cfg, progress=False)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             e = relation_error(res.stamps, res.poses, rel)
             dur = res.report["duration_s"]
             bar = kum if label == "odometry-only" else carto[0]
@@ -95,7 +96,7 @@ def main(argv=None) -> int:
             if label != "odometry-only":
                 vs += f", rot {e.rot_mean_deg / carto[1]:4.2f}x"
             print(f"{name:10s} {label:16s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
-                  f"{e.rot_std_deg:5.3f} {res.report['loop_closures']['kept']:5d} {wall:7.1f} {dur / wall:6.1f}  {vs}"
+                  f"{e.rot_std_deg:5.3f} {res.report['loop_closures']['kept']:5d} {wall:7.1f} {cpu:7.1f} {dur / cpu:6.1f}  {vs}"
                   f"{'' if e.n_missing == 0 else f'  ({e.n_missing} relations missing)'}", flush=True)
             rows.append((name, label, e, wall, dur))
     return 0

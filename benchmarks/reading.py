@@ -43,14 +43,18 @@ def rosbags_raw(path):
     return rosbags_loop(path, decode=False)
 
 
-def bench(fn, path, repeats):
-    fn(path)  # warm-up: imports, typestores and the page cache are not what is measured
-    times, n = [], 0
+def bench_interleaved(fns, path, repeats):
+    """Median seconds per function; the runs alternate so that load from other processes hits all alike."""
+    for fn in fns:
+        fn(path)  # warm-up: imports, typestores and the page cache are not what is measured
+    times = [[] for _ in fns]
+    n = 0
     for _ in range(repeats):
-        with Timer() as t:
-            n = fn(path)
-        times.append(t.seconds)
-    return n, median(times)
+        for k, fn in enumerate(fns):
+            with Timer() as t:
+                n = fn(path)
+            times[k].append(t.seconds)
+    return n, [median(ts) for ts in times]
 
 
 def main() -> int:
@@ -65,15 +69,13 @@ def main() -> int:
                   key=lambda p: p.stat().st_size)
     log = logs[-1]
     print(f"largest bag: {bag.name} ({bag.stat().st_size / 1e6:.1f} MB); median of {repeats} run(s)")
-    n, t_rsm = bench(rsm_read, bag, repeats)
-    _, t_des = bench(rosbags_loop, bag, repeats)
-    _, t_raw = bench(rosbags_raw, bag, repeats)
+    n, (t_rsm, t_des, t_raw) = bench_interleaved([rsm_read, rosbags_loop, rosbags_raw], bag, repeats)
     print(f"  read_scans (scans + odometry interpolated)  {n / t_rsm:8.0f} scans/s  ({t_rsm:.3f} s)")
     print(f"  rosbags deserialize /scan + /odom           {n / t_des:8.0f} scans/s  ({t_des:.3f} s)")
     print(f"  rosbags raw bytes only (floor)              {n / t_raw:8.0f} scans/s  ({t_raw:.3f} s)")
     print(f"  read_scans time / rosbags-deserialize time: {t_rsm / t_des:.2f}  "
           f"(< 1: read_scans is faster); / raw floor: {t_rsm / t_raw:.2f}")
-    n, t_log = bench(rsm_read, log, repeats)
+    n, (t_log,) = bench_interleaved([rsm_read], log, repeats)
     print(f"largest CARMEN log: {log.name}: {n / t_log:.0f} scans/s ({n} scans, {t_log:.3f} s)")
     return 0
 

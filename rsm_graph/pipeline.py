@@ -205,7 +205,12 @@ class _Tracker:
         else:
             self.scan_kf.append(len(self.kfs) - 1)
             kept = decision is not None and decision.action != "drop"
-            self.scan_rel.append(se2.from_pose2(match.pose) if kept else None)
+            rel = None
+            if kept:
+                rel = se2.from_pose2(match.pose)
+                if rel_odom is not None:
+                    rel = fuse(rel, decision.covariance, rel_odom, odometry.covariance(rel_odom, self.cfg.odometry))
+            self.scan_rel.append(rel)
             if decision is not None:
                 self.stats.nonkeyframe_actions[decision.action] += 1
 
@@ -328,17 +333,19 @@ class _Tracker:
             self.stats.loops_tried += 1
             # right after an accepted loop closure the estimate here is already corrected: a local match
             # (searching only if it looks bad) suffices; otherwise search the whole window
-            tracking = False and i - self.last_loop_kf <= 2 * lc.every
+            tracking = i - self.last_loop_kf <= 2 * lc.every
             match = self._match(source, prepare_target(target_pts, self.loop_matcher), predicted,
                                 config=self.loop_matcher, initial_search="auto" if tracking else "always")
-            verdict = loop_closure.verify(match, predicted, travelled[i] - travelled[j], lc)
+            verdict = loop_closure.verify(match, predicted, travelled[i] - travelled[j], lc,
+                                          self.cfg.edge_policy.degenerate_sigma if self.cfg.edge_policy.enabled
+                                          else None)
             if not verdict.accepted:
                 reason = verdict.reason.split(":")[0].split(" ")[0] if verdict.reason else "rejected"
                 key = {"Mahalanobis": "gate", "inlier": "inlier_ratio"}.get(reason, verdict.reason)
                 self.stats.loops_rejected[key] = self.stats.loops_rejected.get(key, 0) + 1
                 continue
             self.stats.loops_accepted += 1
-            self.graph.add_edge(j, i, se2.from_pose2(match.pose), match.covariance, "loop")
+            self.graph.add_edge(j, i, se2.from_pose2(match.pose), verdict.covariance, "loop")
             self.loops.append((j, i))
             self.last_loop_kf = i
             self._since_opt += 1
@@ -466,17 +473,40 @@ def _scan_poses(tracker: _Tracker, kf_poses: np.ndarray) -> np.ndarray:
         if odom is None or kfs[a].odom is None:
             out[s] = kf_poses[a]
             continue
-        rel_odom = se2.between(kfs[a].odom, odom)
         b = a + 1
         if b < len(kfs) and kfs[b].odom is not None:
-            # spread the correction C = est_ab ∘ odom_ab⁻¹ over the interval, by time
-            c = se2.compose(se2.between(kf_poses[a], kf_poses[b]), se2.inverse(se2.between(kfs[a].odom, kfs[b].odom)))
             span = kfs[b].stamp - kfs[a].stamp
             alpha = (tracker.stamps[s] - kfs[a].stamp) / span if span > 0 else 0.0
-            out[s] = se2.compose(kf_poses[a], se2.compose(se2.exp(alpha * se2.log(c)), rel_odom))
+            out[s] = odometry_interpolate(kf_poses[a], kf_poses[b], kfs[a].odom, kfs[b].odom, odom, alpha)
         else:
-            out[s] = se2.compose(kf_poses[a], rel_odom)
+            out[s] = se2.compose(kf_poses[a], se2.between(kfs[a].odom, odom))
     return out
+
+
+def fuse(match_rel, match_cov, odom_rel, odom_cov, gate: float = 16.27) -> np.ndarray:
+    """Information-weighted combination of a non-keyframe's match and its odometry (both kf_T_scan).
+
+    The single-node version of what the graph does for keyframes: where the match is weak (a degenerate
+    corridor match, inflated along its weak direction) odometry fills in; where it is confident it wins.
+    Odometry that disagrees beyond the χ² ``gate`` (3 dof, 99.9 %) is a gross error and is ignored.
+    """
+    d = se2.log(se2.between(match_rel, odom_rel))  # odometry in the match's tangent space
+    s = match_cov + odom_cov
+    if not d @ np.linalg.solve(s, d) <= gate:
+        return np.asarray(match_rel, dtype=float)
+    gain = match_cov @ np.linalg.inv(s)  # Kalman gain of the odometry "measurement"
+    return se2.compose(match_rel, se2.exp(gain @ d))
+
+
+def odometry_interpolate(est_a, est_b, odom_a, odom_b, odom_s, alpha: float) -> np.ndarray:
+    """Pose of a scan between keyframes a and b from odometry, bent to fit the optimised keyframes.
+
+    The correction C = (est_a⁻¹ est_b)(odom_a⁻¹ odom_b)⁻¹ (expressed in a's frame) is applied in the
+    fraction ``alpha`` ∈ [0, 1] of the interval: est_a ∘ Exp(α Log C) ∘ odom_a⁻¹ odom_s. At α = 0 this is
+    est_a, and at the odometry of b with α = 1 exactly est_b.
+    """
+    c = se2.compose(se2.between(est_a, est_b), se2.inverse(se2.between(odom_a, odom_b)))
+    return se2.compose(est_a, se2.compose(se2.exp(alpha * se2.log(c)), se2.between(odom_a, odom_s)))
 
 
 def _histogram(values, bins) -> dict:

@@ -43,3 +43,14 @@ def test_point_rows_expand_to_two_axes_and_line_rows_use_the_normal():
     line_row = np.flatnonzero(rows.point == k)
     assert len(line_row) == 1
     np.testing.assert_allclose(r[line_row[0]], rows.normal[line_row[0]] @ (moved[k] - rows.target[line_row[0]]))
+
+
+def test_precomputed_moved_points_give_the_same_rows():
+    rng = np.random.default_rng(3)
+    src = rng.normal(scale=2.0, size=(12, 2))
+    rows, _ = _rows(rng)
+    pose = np.array([0.4, -0.2, 1.1])
+    r1, j1 = residuals_and_jacobian(pose, src, rows)
+    r2, j2 = residuals_and_jacobian(pose, src, rows, se2.transform_points(pose, src))
+    np.testing.assert_allclose(r1, r2, atol=1e-12)
+    np.testing.assert_allclose(j1, j2, atol=1e-12)

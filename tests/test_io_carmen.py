@@ -201,3 +201,8 @@ def test_write_carmen_flaser_round_trip_and_geometry_check(tmp_path):
     with pytest.raises(ValueError, match="ROBOTLASER1"):
         write_carmen(tmp_path / "g.log", _scans(), fmt="FLASER")
     assert not (tmp_path / "g.log").exists()
+
+
+def test_laser_found_after_a_long_header(tmp_path):
+    text = "".join(f"PARAM p{i} 1 0 h 0\n" for i in range(6000)) + _flaser([1, 1, 1], (0, 0, 0), (0, 0, 0), 1.0)
+    assert len(list(read_scans(_log(tmp_path, text)))) == 1

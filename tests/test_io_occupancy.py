@@ -99,6 +99,10 @@ def test_map_files_round_trip_and_orientation(tmp_path):
     assert np.array_equal(m.occupancy(), grid.trinary())
     assert set(np.unique(m.image)) <= {OCCUPIED, FREE, UNKNOWN}
     assert (tmp_path / "m.yaml").read_text().startswith("image: m.pgm\n")
+    # an independent PGM reader sees the same pixels
+    Image = pytest.importorskip("PIL.Image")
+    with Image.open(tmp_path / "m.pgm") as im:
+        assert im.mode == "L" and np.array_equal(np.asarray(im), m.image)
 
 
 def test_map_pixel_of_a_known_hit(tmp_path):

@@ -96,19 +96,30 @@ class LoopDecision:
     accepted: bool
     reason: str
     chi2: float = float("nan")
+    covariance: np.ndarray | None = None  # the loop edge's covariance when accepted
 
 
-def verify(match, predicted, path_length: float, config: LoopClosureConfig) -> LoopDecision:
-    """Accept or reject a verified match (a MatchResult of i's submap against j's) of pose j_T_i."""
+def verify(match, predicted, path_length: float, config: LoopClosureConfig,
+           degenerate_sigma: float | None = None) -> LoopDecision:
+    """Accept or reject a verified match (a MatchResult of i's submap against j's) of pose j_T_i.
+
+    A degenerate match (a corridor seen twice) is rejected unless ``degenerate_sigma`` is given: then it
+    is kept with that much extra std along its weak direction (as the edge policy does for sequential
+    matches), so it constrains only what it observes — e.g. the corridor's heading and lateral offset.
+    """
     pose = se2.from_pose2(match.pose)
     cov = np.asarray(match.covariance, dtype=float)
     if not (match.converged and np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))):
         return LoopDecision(False, "match did not converge")
     if match.degenerate:
-        return LoopDecision(False, "degenerate match")
+        d = getattr(match, "weak_direction", None)
+        if degenerate_sigma is None or d is None or not np.all(np.isfinite(d)):
+            return LoopDecision(False, "degenerate match")
+        d = np.asarray(d, dtype=float) / np.linalg.norm(d)
+        cov = cov + degenerate_sigma ** 2 * np.outer(d, d)
     if not match.inlier_ratio >= config.min_inlier_ratio:
         return LoopDecision(False, f"inlier ratio {match.inlier_ratio:.2f} < {config.min_inlier_ratio}")
     chi2 = mahalanobis2(predicted, pose, cov + drift_covariance(path_length, config))
     if not chi2 <= gate_threshold(config):
         return LoopDecision(False, f"Mahalanobis gate: chi2 {chi2:.1f} > {gate_threshold(config):.1f}", chi2)
-    return LoopDecision(True, "accepted", chi2)
+    return LoopDecision(True, "accepted", chi2, 0.5 * (cov + cov.T))

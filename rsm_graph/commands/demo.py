@@ -89,6 +89,7 @@ def _scores(stamps, poses, gt_stamps, gt, relations) -> dict:
 def main(args) -> int:
     import json
     import multiprocessing
+    import sys
     from concurrent.futures import ProcessPoolExecutor
     from dataclasses import replace
 
@@ -124,8 +125,13 @@ def main(args) -> int:
     if not args.no_baseline:
         pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
         baseline = pool.submit(run_trajectory, str(log), args.config, BASELINE_OVERRIDES)
+    if not args.no_progress:
+        print(f"robust default pipeline on {log}" + ("" if args.no_baseline else
+              " (the L2 / no-edge-policy run goes on in a second process)"), file=sys.stderr)
     try:
         result = run_pipeline(str(log), config, progress=not args.no_progress)
+        if not args.no_progress:
+            print("scoring the front end's dynamic points against the simulator's labels ...", file=sys.stderr)
         detection = dynamic_detection(scans, result.poses, labels, config.matcher)
         if baseline is not None:
             base = baseline.result()

@@ -6,8 +6,8 @@ DESCRIPTION = (
     "Drive the world's route with a ray-cast 2D LiDAR and drifting wheel odometry among moving people, "
     "vehicles, doors and crowds, and write NAME.clf.gz (CARMEN), NAME.gt.tum (laser ground truth), "
     "NAME.gt_base.tum, NAME.relations (Freiburg format, for 'rsm-graph eval') and NAME.movers.txt.gz "
-    "(per scan, the beams that hit a moving body). The same seed and config write the same bytes. "
-    "WORLD is a built-in name (office, warehouse, corridor) or a YAML/JSON world file.")
+    "(per scan, the beams that hit a moving body), and with --bag a ROS 2 bag. The same seed and config "
+    "write the same bytes. WORLD is a built-in name (office, warehouse, corridor) or a YAML/JSON world file.")
 
 
 def add_arguments(parser) -> None:
@@ -20,6 +20,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds (default: the whole route)")
     parser.add_argument("--no-movers", action="store_true", help="a static world (no people, vehicles, doors)")
+    parser.add_argument("--bag", choices=("sqlite3", "mcap"), default=None,
+                        help="also write the log as a ROS 2 bag folder NAME_ros2/ (/scan, /odom, /tf_static) "
+                             "with this storage")
 
 
 def main(args) -> int:
@@ -38,7 +41,14 @@ def main(args) -> int:
     if args.no_movers:
         config = replace(config, movers=False)
     world = load_world(args.world)
-    log, paths = simulate(world, config, seed=args.seed, out_dir=args.out, name=args.name or world.name)
+    name = args.name or world.name
+    log, paths = simulate(world, config, seed=args.seed, out_dir=args.out, name=name)
+    if args.bag:
+        from pathlib import Path
+
+        from ..sim.bag import write_ros2_bag
+
+        paths["ros2 bag"] = write_ros2_bag(log, Path(args.out) / f"{name}_ros2", args.bag)
     on = log.on_mover.sum(axis=1)
     returns = (log.ranges < config.lidar.range_max).sum(axis=1)
     share = on / (returns + (returns == 0))

@@ -41,23 +41,28 @@ class MatchConfig:
     k: float | None = field(default=None, metadata=dict(
         min=0.01, help="kernel constant in units of sigma (delta = k*sigma); null = the kernel's 95%-efficiency value"))
     sigma: float = field(default=0.02, metadata=dict(
-        min=1e-6, help="metres: the fixed scale, and the initial sigma for EM"))
+        min=1e-6, help="metres: the residual scale when scale = fixed (EM always estimates its own)"))
     min_sigma: float = field(default=0.002, metadata=dict(
         min=1e-9, help="metres: floor of the MAD scale (noise-free data would otherwise give sigma = 0)"))
+    source_spacing: float = field(default=0.1, metadata=dict(
+        min=0.0, help="metres: iterate on source points thinned to this spacing along the scan (0 = all); "
+                      "the final weights and covariance use every point"))
     keep_ratio: float = field(default=1.0, metadata=dict(
         min=0.1, max=1.0, help="trimming: fraction of the closest correspondences kept each iteration"))
     max_correspondence_distance: float = field(default=1.0, metadata=dict(
         min=0.001, help="metres: initial gate on correspondence distance (annealed down)"))
     min_correspondence_distance: float = field(default=0.2, metadata=dict(
         min=0.001, help="metres: final gate after annealing"))
-    anneal: float = field(default=0.5, metadata=dict(
+    anneal: float = field(default=0.7, metadata=dict(
         min=0.05, max=1.0, help="gate multiplier per iteration until the final gate is reached"))
     gate_sigmas: float = field(default=10.0, metadata=dict(
         min=1.0, help="the gate also shrinks to this many robust sigmas once the fit is good"))
+    reuse_distance: float = field(default=0.005, metadata=dict(
+        min=0.0, help="metres: correspondences are kept when no source point moved farther in a step"))
     max_iterations: int = field(default=40, metadata=dict(min=1, max=1000, help="Gauss-Newton iteration limit"))
-    tolerance_translation: float = field(default=1e-4, metadata=dict(
+    tolerance_translation: float = field(default=5e-4, metadata=dict(
         min=0.0, help="metres: converged when the increment is below this and the rotation tolerance"))
-    tolerance_rotation: float = field(default=1e-4, metadata=dict(min=0.0, help="radians (see above)"))
+    tolerance_rotation: float = field(default=5e-4, metadata=dict(min=0.0, help="radians (see above)"))
     tolerance_cost: float = field(default=1e-4, metadata=dict(
         min=0.0, help="converged when the relative cost drop is below this and the inlier ratio is stable"))
     normal_neighbors: int = field(default=10, metadata=dict(
@@ -80,6 +85,8 @@ class MatchConfig:
         min=0.005, help="metres: cell size of the correlative search's finest grid"))
     auto_min_inlier_ratio: float = field(default=0.5, metadata=dict(
         min=0.0, max=1.0, help="'auto' search runs when the local match's inlier ratio is below this"))
+    auto_max_correction: tuple[float, float] = field(default=(0.3, 0.1), metadata=dict(
+        help="metres, radians: 'auto' search also runs when the local match moved the guess farther than this"))
     degeneracy_condition: float = field(default=25.0, metadata=dict(
         min=1.0, help="condition number of the (scale-balanced) J^T W J above which a match is degenerate"))
     covariance: Literal["raw", "calibrated"] = field(default="calibrated", metadata=dict(
@@ -92,3 +99,5 @@ class MatchConfig:
     def __post_init__(self):
         if self.min_correspondence_distance > self.max_correspondence_distance:
             raise ValueError("min_correspondence_distance must not exceed max_correspondence_distance")
+        if len(self.auto_max_correction) != 2 or min(self.auto_max_correction) < 0:
+            raise ValueError("auto_max_correction must be two non-negative numbers (metres, radians)")

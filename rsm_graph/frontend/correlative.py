@@ -22,8 +22,11 @@ _MAX_CELLS = 1_500_000
 @dataclass(frozen=True)
 class SearchResult:
     pose: np.ndarray        # best target_T_source (x, y, θ)
-    score: float            # mean likelihood of the moved source points, in [0, 1]
-    runner_up: float        # best score of a coarse candidate away from the winner (ambiguity)
+    score: float            # mean likelihood of the moved source points at the fine level, in [0, 1]
+    coarse_score: float     # the winner's score at the coarse level
+    runner_up: float        # best coarse score of a candidate not adjacent to the winner: a ratio
+                            # runner_up / coarse_score near 1 means an ambiguous (aliased) scene
+    candidates: tuple = ()  # the distinct fine-level winners, best first (pose is candidates[0])
 
 
 class _Field:
@@ -83,7 +86,7 @@ def correlative_search(source, target, center, window_xy: float, window_theta: f
     lo = np.maximum(tgt.min(axis=0), c0[:2] - reach)
     hi = np.minimum(tgt.max(axis=0), c0[:2] + reach)
     if np.any(hi <= lo):
-        return SearchResult(pose=c0, score=0.0, runner_up=0.0)
+        return SearchResult(pose=c0, score=0.0, coarse_score=0.0, runner_up=0.0, candidates=(c0,))
     r_eff = max(float(np.percentile(np.hypot(pts[:, 0], pts[:, 1]), 90)), 1.0)
 
     coarse = _COARSE * resolution
@@ -111,14 +114,15 @@ def correlative_search(source, target, center, window_xy: float, window_theta: f
     f_fine = _Field(tgt, lo, hi, fine) if np.prod((hi - lo) / fine) <= 4 * _MAX_CELLS else f_coarse
     step = f_fine.res
     offs_f = np.arange(-_COARSE, _COARSE + 1) if f_fine is not f_coarse else np.array([0])
-    best = (-1.0, c0)
+    fine_hits = []
     for t, a, b in tops:
         centre = c0[:2] + coarse * np.array([offs[a], offs[b]])
         th_f = thetas[t] + (dth / _COARSE) * np.arange(-_COARSE, _COARSE + 1)
         sf = f_fine.scores(pts, centre, th_f, offs_f)
         k = np.unravel_index(int(np.argmax(sf)), sf.shape)
-        if sf[k] > best[0]:
-            pose = np.array([centre[0] + step * offs_f[k[1]], centre[1] + step * offs_f[k[2]],
-                             se2.wrap_angle(th_f[k[0]])])
-            best = (float(sf[k]), pose)
-    return SearchResult(pose=best[1], score=best[0], runner_up=runner_up)
+        pose = np.array([centre[0] + step * offs_f[k[1]], centre[1] + step * offs_f[k[2]],
+                         se2.wrap_angle(th_f[k[0]])])
+        fine_hits.append((float(sf[k]), pose))
+    fine_hits.sort(key=lambda h: -h[0])
+    return SearchResult(pose=fine_hits[0][1], score=fine_hits[0][0], coarse_score=float(sc[tops[0]]),
+                        runner_up=runner_up, candidates=tuple(h[1] for h in fine_hits))

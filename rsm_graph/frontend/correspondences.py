@@ -89,6 +89,23 @@ def prepare_target(points, config=None) -> Target:
     return Target(points=pts, tree=tree, normals=normals, has_normal=ok)
 
 
+def thin_along_scan(points: np.ndarray, spacing: float, min_points: int = 30) -> np.ndarray | None:
+    """Indices of the points kept when walking the scan in beam order and keeping one point per
+    ``spacing`` metres of path (None = keep all).
+
+    Close-range beams land centimetres apart: they cost as much as far ones but add little, because
+    their errors are correlated (same surface patch, same target line). Iterating on the thinned set
+    halves the time at no measured loss of accuracy (benchmarks/frontend.py); the final evaluation
+    still scores every point.
+    """
+    if spacing <= 0 or len(points) <= min_points:
+        return None
+    path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    cell = np.floor(path / spacing)
+    keep = np.flatnonzero(np.concatenate([[True], cell[1:] != cell[:-1]]))
+    return keep if len(keep) >= min_points else None
+
+
 @dataclass(frozen=True)
 class Correspondences:
     """Matched pairs after gating and trimming: source index ``src``, target index ``tgt``, distance."""

@@ -69,8 +69,7 @@ def inflation_factor(jac, r, w, point, h_inv, sigma2: float, block: int) -> floa
     n_blocks = int(blocks.max()) + 1 if len(blocks) else 0
     if n_blocks < 4:
         return 1.0
-    gb = np.zeros((n_blocks, 3))
-    np.add.at(gb, blocks, g)
+    gb = np.stack([np.bincount(blocks, weights=g[:, k], minlength=n_blocks) for k in range(3)], axis=1)
     used = np.any(gb != 0.0, axis=1).sum()
     meat = gb.T @ gb * (used / max(used - 1, 1))
     f = float(np.trace(meat @ h_inv)) / (3.0 * sigma2)

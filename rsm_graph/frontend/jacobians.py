@@ -38,22 +38,25 @@ def build_rows(src_idx, tgt_idx, target_points, target_normals, use_line) -> Row
     return Rows(point=point, normal=normal, target=tq)
 
 
-def residuals_and_jacobian(pose, source: np.ndarray, rows: Rows):
-    """Residuals (R,) and Jacobian (R, 3) of every row at ``pose`` = (x, y, θ) (target_T_source)."""
+def residuals_and_jacobian(pose, source: np.ndarray, rows: Rows, moved: np.ndarray | None = None):
+    """Residuals (R,) and Jacobian (R, 3) of every row at ``pose`` = (x, y, θ) (target_T_source).
+
+    ``moved`` may pass the already transformed source R p + t (the correspondence search needs it too).
+    """
     c, s = np.cos(pose[2]), np.sin(pose[2])
-    p = source[rows.point]
-    rp = np.empty_like(p)
-    rp[:, 0] = c * p[:, 0] - s * p[:, 1]
-    rp[:, 1] = s * p[:, 0] + c * p[:, 1]
+    if moved is None:
+        p = source[rows.point]
+        q = np.empty_like(p)
+        q[:, 0] = c * p[:, 0] - s * p[:, 1] + pose[0]
+        q[:, 1] = s * p[:, 0] + c * p[:, 1] + pose[1]
+    else:
+        q = moved[rows.point]
     n = rows.normal
-    e = rp + pose[:2] - rows.target
-    r = n[:, 0] * e[:, 0] + n[:, 1] * e[:, 1]
+    r = np.einsum("ij,ij->i", n, q - rows.target)
     jac = np.empty((len(r), 3))
-    # nᵀ R = (R ᵀ n)ᵀ
-    jac[:, 0] = c * n[:, 0] + s * n[:, 1]
-    jac[:, 1] = -s * n[:, 0] + c * n[:, 1]
-    # nᵀ J (R p) with J (a, b) = (−b, a)
-    jac[:, 2] = -n[:, 0] * rp[:, 1] + n[:, 1] * rp[:, 0]
+    jac[:, :2] = n @ np.array([[c, -s], [s, c]])        # rows nᵀ R
+    # nᵀ J (R p) with J (a, b) = (−b, a), and R p = q − t
+    jac[:, 2] = n[:, 1] * (q[:, 0] - pose[0]) - n[:, 0] * (q[:, 1] - pose[1])
     return r, jac
 
 

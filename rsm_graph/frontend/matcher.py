@@ -17,12 +17,14 @@ import numpy as np
 from .. import se2
 from . import kernels, mixture
 from .config import MatchConfig
-from .correspondences import Target, check_points, find_correspondences, prepare_target
+from .correspondences import (Correspondences, Target, check_points, find_correspondences, prepare_target,
+                              thin_along_scan)
 from .covariance import UNINFORMATIVE, conditioning, covariance, hessian
 from .jacobians import build_rows, residuals_and_jacobian
 from .result import MatchResult
 
 _DEFAULT = MatchConfig()
+_N_CANDIDATES = 3   # correlative winners refined locally when the search runs
 
 
 def _guess_vector(initial_guess) -> np.ndarray:
@@ -48,13 +50,19 @@ def _prior(prior_weights, n: int) -> np.ndarray | None:
 class _Evaluation:
     """Correspondences, residual rows and per-point robust weights at one pose."""
 
-    def __init__(self, pose, source, target: Target, gate, cfg: MatchConfig, prior, em_state):
+    def __init__(self, pose, source, target: Target, gate, cfg: MatchConfig, prior, em_state,
+                 reuse: Correspondences | None = None):
         moved = se2.transform_points(pose, source)
-        corr = find_correspondences(moved, target, gate, cfg.keep_ratio)
+        if reuse is None:
+            corr = find_correspondences(moved, target, gate, cfg.keep_ratio)
+        else:   # the pose barely moved: same pairs, re-gated (their distances moved by < reuse_distance)
+            keep = reuse.distance <= gate
+            corr = Correspondences(reuse.src[keep], reuse.tgt[keep], reuse.distance[keep])
+        self.corr = corr
         use_line = (target.has_normal[corr.tgt] if cfg.metric == "point_to_line"
                     else np.zeros(len(corr.tgt), dtype=bool))
         self.rows = build_rows(corr.src, corr.tgt, target.points, target.normals, use_line)
-        self.r, self.jac = residuals_and_jacobian(pose, source, self.rows)
+        self.r, self.jac = residuals_and_jacobian(pose, source, self.rows, moved)
         n = len(source)
         self.matched = corr.src
         # per-point residual magnitude and row dimension (1 line row or 2 point rows)
@@ -125,17 +133,28 @@ def _failed(pose, n, history, iterations, searched) -> MatchResult:
                        dynamic=np.ones(n, dtype=bool), cost_history=tuple(history), searched=searched)
 
 
-def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched=False) -> MatchResult:
-    """The local IRLS Gauss–Newton loop from ``pose0`` and the final evaluation at its solution."""
+def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched=False,
+           keep=None) -> MatchResult:
+    """The local IRLS Gauss–Newton loop from ``pose0`` and the final evaluation at its solution.
+
+    ``keep`` (indices) restricts the iterations to a thinned source; the final evaluation (weights,
+    inliers, covariance) always uses every source point.
+    """
+    full_source, full_prior = source, prior
+    if keep is not None:
+        source = source[keep]
+        prior = None if prior is None else prior[keep]
     pose = np.asarray(pose0, dtype=float).copy()
     gate = cfg.max_correspondence_distance
     history: list[float] = []
-    em_state = (None, 0.8)
+    em_state = (None, 0.8)   # EM starts from the MAD scale and an 80 % inlier prior
     converged = False
     prev_cost = prev_eta = None
+    reach = float(np.sqrt(np.max(np.einsum("ij,ij->i", source, source))))
+    reuse = None
     it = 0
     for it in range(1, cfg.max_iterations + 1):
-        ev = _Evaluation(pose, source, target, gate, cfg, prior, em_state)
+        ev = _Evaluation(pose, source, target, gate, cfg, prior, em_state, reuse)
         em_state = ev.em_state
         xi = ev.step()
         if xi is None:
@@ -151,7 +170,8 @@ def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched
                 and abs(eta - prev_eta) < 1e-3)
         if at_final_gate and (small or flat):
             converged = True
-            if small and cfg.keep_ratio == 1.0:   # the last evaluation is (to 1e-4) at the solution
+            if small and cfg.keep_ratio == 1.0 and keep is None:
+                # the last evaluation is (to tolerance) at the solution and covers every point
                 return _finish(pose, source, target, gate, cfg, prior, em_state, history, it, True,
                                searched, ev)
             break
@@ -159,7 +179,12 @@ def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched
         # anneal, and shrink at once to a few robust sigmas when the fit is already good (good guesses
         # then converge in a handful of iterations; poor ones keep the wide gate while sigma is large)
         gate = max(cfg.min_correspondence_distance, min(gate * cfg.anneal, cfg.gate_sigmas * ev.sigma))
-    return _finish(pose, source, target, gate, cfg, prior, em_state, history, it, converged, searched)
+        # no point moved by more than |v| + |ω|·reach: tiny steps keep the correspondences (a k-d tree
+        # query is the costliest part of an iteration, and near convergence it returns the same pairs)
+        moved_by = float(np.hypot(xi[0], xi[1]) + abs(xi[2]) * reach)
+        reuse = ev.corr if moved_by < cfg.reuse_distance and cfg.keep_ratio == 1.0 else None
+    return _finish(pose, full_source, target, gate, cfg, full_prior, em_state, history, it, converged,
+                   searched)
 
 
 def _finish(pose, source, target, gate, cfg, prior, em_state, history, iterations, converged, searched,
@@ -177,7 +202,7 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
     moved = se2.transform_points(pose, source)
     used = ev.point_weights > 0
     centre = np.average(moved[used], axis=0, weights=ev.point_weights[used])
-    # radius of gyration about the weighted centroid, measured in the source frame's rotation
+    # radius of gyration about the weighted centroid: the lever arm that turns radians into metres
     length = float(np.sqrt(np.average(np.sum((moved[used] - centre) ** 2, axis=1),
                                       weights=ev.point_weights[used])))
     cov, sigma2, _ = covariance(ev.jac, ev.r, ev.w, ev.rows.point, length, cfg.covariance,
@@ -185,6 +210,8 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
     cond, degenerate, weak = conditioning(hessian(ev.jac, ev.w), length, cfg.degeneracy_condition)
     if not (np.isfinite(pose).all() and np.isfinite(cov).all()):
         return _failed(pose, n, history, iterations, searched)
+    residuals = np.full(n, np.inf)
+    residuals[ev.matched] = ev.mag[ev.matched] / np.sqrt(ev.dim[ev.matched])
     dynamic = ~inlier
     if prior is not None:
         dynamic |= prior < 0.5
@@ -192,16 +219,33 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
                        condition_number=cond, degenerate=degenerate, weak_direction=weak,
                        converged=converged, iterations=iterations, weights=ev.point_weights,
                        dynamic=dynamic, cost_history=tuple(history), sigma=float(np.sqrt(sigma2)),
-                       searched=searched)
+                       searched=searched, residuals=residuals)
 
 
-def _better(a: MatchResult, b: MatchResult) -> bool:
-    """Is ``a`` a better solution than ``b``? More inliers first; convergence breaks near-ties."""
-    if a.inlier_ratio > b.inlier_ratio + 0.02:
-        return True
-    if a.inlier_ratio < b.inlier_ratio - 0.02:
+def _trusted(local: MatchResult, guess, cfg: MatchConfig) -> bool:
+    """Can 'auto' skip the global search? Only if the local match converged with enough inliers and
+    stayed near the guess: a large correction means the guess was poor, so its basin is suspect."""
+    if not local.converged or local.inlier_ratio < cfg.auto_min_inlier_ratio:
         return False
-    return a.converged and not b.converged
+    d = se2.between(guess, local.pose_vector())
+    return bool(np.hypot(d[0], d[1]) <= cfg.auto_max_correction[0] and abs(d[2]) <= cfg.auto_max_correction[1])
+
+
+def _inliers_at(result: MatchResult, tau: float) -> float:
+    return float(np.mean(result.residuals <= tau))
+
+
+def _best(results: list[MatchResult], cfg: MatchConfig) -> MatchResult:
+    """The solution with the most inliers, all counted at one common threshold: a wrong alignment has
+    a larger sigma and would otherwise buy itself inliers with a looser threshold. The first result
+    (the local solution, nearest the caller's guess) wins near-ties."""
+    ok = [r for r in results if r.residuals is not None]
+    if not ok:
+        return results[0]
+    tau = min(cfg.inlier_distance, cfg.inlier_sigmas * min(r.sigma for r in ok))
+    scores = [_inliers_at(r, tau) for r in ok]
+    best = int(np.argmax(scores))
+    return ok[0] if scores[0] >= scores[best] - 0.02 else ok[best]
 
 
 def match_scans(source, target, initial_guess=None, config: MatchConfig | None = None,
@@ -221,17 +265,17 @@ def match_scans(source, target, initial_guess=None, config: MatchConfig | None =
     mode = initial_search or cfg.initial_search
     if mode not in ("auto", "always", "never"):
         raise ValueError(f"initial_search: expected auto, always or never, got {mode!r}")
-    if mode == "always":
-        return refine(src, tgt, _search(src, tgt, guess, cfg), cfg, prior, searched=True)
-    local = refine(src, tgt, guess, cfg, prior)
-    if mode == "never" or (local.converged and local.inlier_ratio >= cfg.auto_min_inlier_ratio):
-        return local
-    searched = refine(src, tgt, _search(src, tgt, guess, cfg), cfg, prior, searched=True)
-    return searched if _better(searched, local) else local
+    keep = thin_along_scan(src, cfg.source_spacing)
+    candidates = [] if mode == "always" else [refine(src, tgt, guess, cfg, prior, keep=keep)]
+    if mode == "never" or (mode == "auto" and _trusted(candidates[0], guess, cfg)):
+        return candidates[0]
+    for start in _search(src, tgt, guess, cfg)[:_N_CANDIDATES]:
+        candidates.append(refine(src, tgt, start, cfg, prior, searched=True, keep=keep))
+    return _best(candidates, cfg)
 
 
-def _search(src, tgt: Target, guess, cfg: MatchConfig) -> np.ndarray:
+def _search(src, tgt: Target, guess, cfg: MatchConfig) -> tuple:
     from .correlative import correlative_search
 
     return correlative_search(src, tgt.points, guess, cfg.search_window_xy, cfg.search_window_theta,
-                              cfg.search_resolution).pose
+                              cfg.search_resolution).candidates

@@ -29,7 +29,8 @@ class MatchResult:
     dynamic: np.ndarray
     cost_history: tuple = field(default=())
     sigma: float = float("nan")          # final robust residual scale (metres)
-    searched: bool = False               # whether the correlative initial search ran
+    searched: bool = False               # whether this solution started from the correlative search
+    residuals: np.ndarray | None = None  # (N,) final residual per row dimension (m); inf: no match
 
     def pose_vector(self) -> np.ndarray:
         return np.array([self.pose.x(), self.pose.y(), self.pose.theta()])

@@ -112,11 +112,17 @@ class _Params:
 
 
 def peek_laser_types(path) -> list[str]:
-    """Laser message types present in the first lines of a log, most preferred first."""
+    """Laser message types present in the first lines of a log (the whole log if those hold none),
+    most preferred first."""
+    found = _laser_types(path, _PEEK_LINES)
+    return found or _laser_types(path, None)
+
+
+def _laser_types(path, max_lines) -> list[str]:
     seen = set()
     with open_text(path) as lines:
         for i, line in enumerate(lines):
-            if i >= _PEEK_LINES:
+            if max_lines is not None and i >= max_lines:
                 break
             word = line.split(" ", 1)[0].strip()
             if word in LASER_TYPES:

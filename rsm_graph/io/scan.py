@@ -56,8 +56,8 @@ class Scan:
 
 
 def valid_mask(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return np.isfinite(ranges) & (ranges > range_min) & (ranges < range_max)
+    # comparisons with NaN are False (and NumPy does not warn on them), so NaN and ±inf drop out here
+    return (ranges > range_min) & (ranges < range_max)
 
 
 @functools.lru_cache(maxsize=64)

@@ -50,7 +50,7 @@ def detection_scores(flags: np.ndarray, truth: np.ndarray, scans: int = 0) -> De
                      mover_points=int(np.count_nonzero(truth)))
 
 
-def frontend_dynamic_flags(scans, poses: np.ndarray, match_config, step: int = 3):
+def frontend_dynamic_flags(scans, poses: np.ndarray, match_config, step: int = 5):
     """Replay the front end on every ``step``-th scan; yield (scan index, valid-beam mask, dynamic flags).
 
     ``poses`` (N, 3) are the estimated world_T_laser of every scan (e.g. a run's trajectory).
@@ -71,7 +71,7 @@ def frontend_dynamic_flags(scans, poses: np.ndarray, match_config, step: int = 3
         prev = (k, pts)
 
 
-def dynamic_detection(scans, poses: np.ndarray, labels: np.ndarray, match_config, step: int = 3) -> Detection:
+def dynamic_detection(scans, poses: np.ndarray, labels: np.ndarray, match_config, step: int = 5) -> Detection:
     """Score the front end's dynamic flags against ``labels`` (N, B): True where a beam hit a mover."""
     flags, truth, n = [], [], 0
     for k, valid, dyn in frontend_dynamic_flags(scans, poses, match_config, step):

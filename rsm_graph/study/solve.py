@@ -7,17 +7,20 @@ The first pose is anchored by a prior at its initial value.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree  # imported here so that its one-off import cost is not timed in solve()
 
 from .. import se2
 from ..backend import noise
 
 # χ²(3) quantile at 99 %: the acceptance gate on squared whitened loop-closure residuals
 CHI2_3DOF_99 = 11.344866730144373
-CHI2_3DOF_MEDIAN = 2.3659738843753377
+CHI2_3DOF_Q75 = 4.108344935632316
+CHI2_3DOF_999 = 16.26623619623813
 
 
 ACCEPTANCE_RULE = (
@@ -131,8 +134,7 @@ class Method:
 
 
 def parse_method(text: str) -> Method:
-    """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``,
-    ``screened-gnc-tls``."""
+    """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``, …"""
     name, _, const = text.strip().lower().partition(":")
     constant = None
     if const:
@@ -147,6 +149,8 @@ def parse_method(text: str) -> Method:
     if screened and not base:
         base = "geman_mcclure"
     base = ALIASES.get(base, base)
+    if screened and base in GNC_LOSSES:
+        raise ValueError(f"method {text!r}: the screened method's robust stage takes an M-estimator kernel")
     if base in GNC_LOSSES:
         return Method(text.strip(), gnc=GNC_LOSSES[base], constant=constant, screened=screened)
     if base not in noise.KERNELS:
@@ -162,27 +166,74 @@ class ScreenConfig:
     loose_gate: float = 44.6        # χ²(3) at 1 − 1e-9: drops only the wildly inconsistent edges
     false_rejections: float = 0.01  # expected inliers wrongly rejected per graph: the final gate is the
                                     # χ²(3) quantile at 1 − this / (number of loop closures), × scale
-    max_rounds: int = 4             # L2 re-gating rounds until the accepted set is stable
+    max_rounds: int = 6             # L2 re-gating rounds until the accepted set is stable
+    leverage_band: float = 10.0     # excluded edges within this × the gate are re-tested inside the fit
     stage_iterations: int = 30      # LM iterations of the robust stage
     stage_tol: float = 1e-3         # its relative/absolute error tolerance
 
 
-def supported(graph, lc_index, radius: int) -> np.ndarray:
-    """Loop closures with another loop closure within ``radius`` poses at both ends (either direction).
+def _adjoint(T: np.ndarray) -> np.ndarray:
+    """SE(2) adjoint (N,3,3) in GTSAM's (x, y, θ) order: Exp(Ad(T) ξ) = T Exp(ξ) T⁻¹."""
+    c, s_, x, y = np.cos(T[:, 2]), np.sin(T[:, 2]), T[:, 0], T[:, 1]
+    A = np.zeros((len(T), 3, 3))
+    A[:, 0, 0], A[:, 0, 1], A[:, 0, 2] = c, -s_, y
+    A[:, 1, 0], A[:, 1, 1], A[:, 1, 2] = s_, c, -x
+    A[:, 2, 2] = 1.0
+    return A
 
-    Real loop closures come in runs along a revisited stretch — (i+m, j+m) forwards or (i+m, j−m) against
-    the earlier direction — so in the (min id, max id) plane they have neighbours; a random wrong edge
-    almost never does. Mutually consistent groups pass this test and are left to the robust stage.
+
+def _transport(T: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    A = _adjoint(T)
+    return A @ cov @ np.transpose(A, (0, 2, 1))
+
+
+def supported(graph, lc_index, radius: int, dead_reckoning, gate: float = CHI2_3DOF_999) -> np.ndarray:
+    """Loop closures confirmed by a *consistent* neighbour: another loop closure within ``radius`` poses at
+    both ends (real ones come in runs along a revisited stretch, forwards (i+m, j+m) or backwards
+    (i+m, j−m)) such that the small cycle z_a⁻¹ ∘ O(lo_a→lo_b) ∘ z_b ∘ O(hi_b→hi_a) through the two short
+    odometry segments O is the identity within ``gate`` (χ², covariance propagated to first order).
+
+    The test involves only short odometry segments, so it works however far the dead reckoning has
+    drifted. A random wrong edge almost never has such a partner; mutually consistent groups do and are
+    left to the robust stage. ``dead_reckoning`` = (ids, poses) composed along the odometry.
     """
-    from scipy.spatial import cKDTree
-
-    ij, _, _ = graph.arrays()
-    pts = np.sort(ij[lc_index], axis=1).astype(float)
-    if len(pts) < 2:
-        return np.zeros(len(pts), dtype=bool)
-    pairs = cKDTree(pts).query_pairs(radius, p=np.inf, output_type="ndarray")
-    out = np.zeros(len(pts), dtype=bool)
-    out[pairs.ravel()] = True
+    ij, z, info = graph.arrays()
+    ij, z, info = ij[lc_index], z[lc_index], info[lc_index]
+    out = np.zeros(len(lc_index), dtype=bool)
+    if len(lc_index) < 2:
+        return out
+    flip = ij[:, 0] > ij[:, 1]
+    lo_hi = np.sort(ij, axis=1)
+    cov = np.linalg.inv(info)
+    # orient every loop closure lo → hi; (z Exp ξ)⁻¹ = z⁻¹ Exp(−Ad(z) ξ)
+    cov[flip] = _transport(z[flip], cov[flip])
+    z = np.where(flip[:, None], se2.inverse(z), z)
+    pairs = cKDTree(lo_hi.astype(float)).query_pairs(radius, p=np.inf, output_type="ndarray")
+    if not len(pairs):
+        return out
+    ids, P = dead_reckoning
+    pos = np.searchsorted(np.asarray(ids), lo_hi)
+    a, b = pairs[:, 0], pairs[:, 1]
+    o1 = se2.between(P[pos[a, 0]], P[pos[b, 0]])
+    o2 = se2.between(P[pos[b, 1]], P[pos[a, 1]])
+    odo = graph.odometry_mask()
+    step_cov = np.linalg.inv(np.array([e.information for e, o in zip(graph.edges, odo) if o])).mean(axis=0) \
+        if odo.any() else np.zeros((3, 3))
+    n1 = np.abs(lo_hi[a, 0] - lo_hi[b, 0])[:, None, None]
+    n2 = np.abs(lo_hi[a, 1] - lo_hi[b, 1])[:, None, None]
+    tail_b = se2.compose(z[b], o2)                       # z_b ∘ O2
+    tail_o1 = se2.compose(o1, tail_b)                    # O1 ∘ z_b ∘ O2
+    loop = se2.compose(se2.inverse(z[a]), tail_o1)
+    # right-perturbation of each factor, moved to the end of the product
+    sigma = (_transport(se2.inverse(loop), cov[a])                   # z_a⁻¹ (sign irrelevant for Σ)
+             + _transport(se2.inverse(tail_b), n1 * step_cov)        # O1
+             + _transport(se2.inverse(o2), cov[b])                   # z_b
+             + n2 * step_cov)                                        # O2
+    e = se2.log(loop)
+    r2 = np.einsum("ni,nij,nj->n", e, np.linalg.inv(sigma), e)
+    ok = r2 <= gate
+    out[a[ok]] = True
+    out[b[ok]] = True
     return out
 
 
@@ -270,14 +321,22 @@ def _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, cfg: Scree
        outlier-free least-squares optimum, not a kernel-biased one.
     """
     graph = bank.graph
-    sup = supported(graph, lc_index, cfg.support_radius)
+    sup = supported(graph, lc_index, cfg.support_radius, (ids, p0))
     if not len(sup) or sup.mean() < cfg.min_support_fraction:
         sup = np.ones(len(lc_index), dtype=bool)
     kernel = method.kernel if method.kernel != "none" else "geman_mcclure"
     stage = lm_params(cfg.stage_iterations, cfg.stage_tol, cfg.stage_tol)
     anchor = p0[0]
     subset = np.sort(np.concatenate([odo_index, lc_index[sup]]))
-    values, poses, iterations = _stage(bank, ids, anchor, values, subset, kernel, method.constant, stage)
+    start = values
+    values, poses, iterations = _stage(bank, ids, anchor, start, subset, kernel, method.constant, stage)
+    r2 = whitened_residual2(graph, ids, poses, lc_index[sup])
+    if np.mean(r2 <= CHI2_3DOF_999) < 0.5:
+        # The kernel stayed in the dead-reckoning basin (large drift: every loop closure looks like an
+        # outlier from there). Restart it from least squares on the supported loop closures.
+        values, _, it = _stage(bank, ids, anchor, start, subset, "none", None, stage)
+        values, poses, it2 = _stage(bank, ids, anchor, values, subset, kernel, method.constant, stage)
+        iterations += it + it2
     r2 = whitened_residual2(graph, ids, poses, lc_index)
     loose = r2 <= cfg.loose_gate * max(1.0, residual_scale(r2[sup]))
     subset = np.sort(np.concatenate([odo_index, lc_index[loose]]))
@@ -287,31 +346,49 @@ def _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, cfg: Scree
     scale = residual_scale(r2[loose])
     gate = _chi2_3dof_quantile(1.0 - cfg.false_rejections / max(len(lc_index), 1))
     accepted = r2 <= gate * scale
+    tried = accepted.copy()
     for _ in range(cfg.max_rounds):
         subset = np.sort(np.concatenate([odo_index, lc_index[accepted]]))
         values, poses, it = _stage(bank, ids, anchor, values, subset, "none", None, lm)
         iterations += it
         r2 = whitened_residual2(graph, ids, poses, lc_index)
         scale = residual_scale(r2[accepted])
-        new = r2 <= gate * scale
-        if np.array_equal(new, accepted):
+        # An excluded edge is not fitted, so its residual is inflated relative to the included ones
+        # (by up to 1/(1-h)² for leverage h): near misses are judged again *inside* the fit.
+        candidates = ~tried & (r2 <= cfg.leverage_band * gate * scale)
+        drop = accepted & (r2 > gate * scale)
+        if not candidates.any() and not drop.any():
             break
-        accepted = new
+        tried |= candidates
+        accepted = (accepted & ~drop) | candidates
     return poses, iterations, accepted
 
 
-def _chi2_3dof_quantile(p: float) -> float:
-    from scipy.stats import chi2
+def chi2_3dof_cdf(x: float) -> float:
+    """CDF of χ² with 3 degrees of freedom: erf(√(x/2)) − √(2x/π) e^(−x/2)."""
+    if x <= 0:
+        return 0.0
+    return math.erf(math.sqrt(x / 2)) - math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
 
-    return float(chi2.ppf(p, 3))
+
+def _chi2_3dof_quantile(p: float) -> float:
+    """Inverse of :func:`chi2_3dof_cdf` by bisection (scipy.stats costs a second to import)."""
+    lo, hi = 0.0, 1.0
+    while chi2_3dof_cdf(hi) < p:
+        hi *= 2
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if chi2_3dof_cdf(mid) < p else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def residual_scale(r2: np.ndarray) -> float:
-    """Robust estimate of how far the stated information is off: median r² / median of χ²(3).
+    """Robust estimate of how far the stated information is off: upper quartile of r² / that of χ²(3).
 
     Benchmark graphs often state a conservative information (M3500's inliers have r² ≈ 0.03 instead of
-    ≈ 3), which makes a fixed χ² gate far too loose; the median is unaffected by a minority of outliers.
+    ≈ 3), which makes a fixed χ² gate far too loose. The upper quartile ignores up to 25 % outliers and,
+    unlike the median, is not fooled by runs of nearly exact loop closures (Vertigo's ring).
     """
     if not len(r2):
         return 1.0
-    return float(np.median(r2) / CHI2_3DOF_MEDIAN)
+    return float(np.quantile(r2, 0.75) / CHI2_3DOF_Q75)

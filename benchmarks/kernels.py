@@ -1,0 +1,198 @@
+"""Robust kernels at the graph level (issue 5).
+
+1. The M3500 table: Vertigo manhattan-olson + its ground truth, 1000 random + 20 groups of 10 local
+   outliers (seeded), every method: ATE after SE(2) alignment, × the outlier-free L2 ATE, seconds
+   (wall and CPU, pinned to one core), loop-closure precision / recall. Our method is timed over repeats
+   (median); the others once. Speed ratios are against the fastest plain GTSAM kernel that stays within
+   2 % of the outlier-free ATE in the same run.
+2. ATE vs number of random outliers (0 … 2000) per kernel on M3500, CSAIL, intel and city10000, plotted.
+3. The same study on a pipeline run's graph.g2o (`--pipeline-graph`, its own loop closures + injected).
+
+    .venv/bin/python benchmarks/kernels.py [--quick] [--out DIR] [--skip-gnc] [--pipeline-graph G]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import median, shared_data  # noqa: E402
+
+ALL = ["none", "huber", "cauchy", "tukey", "geman_mcclure", "welsch", "dcs", "gnc-tls", "gnc-gm", "screened",
+       "screened-dcs"]
+CURVE_KERNELS = ["none", "huber", "cauchy", "tukey", "geman_mcclure", "welsch", "dcs", "screened"]
+QUICK_CURVE_KERNELS = ["none", "geman_mcclure", "dcs", "screened"]
+
+
+def pin_one_core() -> str:
+    cores = sorted(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {cores[-1]})
+    return f"pinned to core {cores[-1]}"
+
+
+def timed_solve(graph, method, repeats: int):
+    from rsm_graph.study.solve import solve
+
+    walls, cpus, sol = [], [], None
+    for _ in range(repeats):
+        c0 = time.process_time()
+        sol = solve(graph, method)
+        cpus.append(time.process_time() - c0)
+        walls.append(sol.seconds)
+    return sol, median(walls), median(cpus)
+
+
+def m3500_table(data: Path, methods, repeats: int) -> dict:
+    from rsm_graph.io.g2o import read_graph
+    from rsm_graph.study.compare import evaluate
+    from rsm_graph.study.ground_truth import common, read_ground_truth
+    from rsm_graph.metrics import ate
+    from rsm_graph.study.outliers import inject, parse_specs
+    from rsm_graph.study.solve import parse_method
+
+    pg = data / "posegraph" / "vertigo"
+    graph = read_graph(pg / "manhattan-olson" / "manhattanOlson3500.g2o")
+    truth = read_ground_truth(pg / "manhattan-groundtruth" / "manhattanOlson3500_nodes_groundTruth.dat")
+    free, free_wall, free_cpu = timed_solve(graph, parse_method("none"), 3)
+    free_ate = ate(*common(free.ids, free.poses, truth)).rmse
+    c = inject(graph, parse_specs("random:1000,local-group:200", group_size=10), seed=0)
+    is_out = c.is_outlier[~c.graph.odometry_mask()]
+    print(f"\nM3500 (Olson, Vertigo copy): {len(free.ids)} poses, {len(graph.edges)} edges, "
+          f"+{int(c.is_outlier.sum())} outliers (1000 random + 20 groups of 10 local, seed 0)")
+    print(f"outlier-free L2: ATE {free_ate:.4f} m, {free_wall:.3f} s wall / {free_cpu:.3f} s CPU (median of 3)")
+    print(f"{'method':<15} {'ATE m':>9} {'×free':>7} {'wall s':>8} {'CPU s':>8} {'iters':>6} {'prec':>6} "
+          f"{'recall':>6}", flush=True)
+    rows = []
+    for name in methods:
+        m = parse_method(name)
+        reps = repeats if m.screened else 1
+        sol, wall, cpu = timed_solve(c.graph, m, reps)
+        r = evaluate(sol, truth, is_out, name).__dict__
+        r.update(seconds=wall, cpu_seconds=cpu, repeats=reps, ratio_to_free=r["ate_m"] / free_ate)
+        rows.append(r)
+        prec = "-" if r["precision"] is None else f"{r['precision']:.3f}"
+        rec = "-" if r["recall"] is None else f"{r['recall']:.3f}"
+        it = "-" if r["iterations"] is None else str(r["iterations"])
+        print(f"{name:<15} {r['ate_m']:>9.4f} {r['ratio_to_free']:>7.3f} {wall:>8.3f} {cpu:>8.3f} {it:>6} "
+              f"{prec:>6} {rec:>6}", flush=True)
+    good_plain = [r for r in rows if not r["kernel"].startswith(("screened", "gnc"))
+                  and r["ratio_to_free"] <= 1.02]
+    ours = [r for r in rows if r["kernel"] == "screened"]
+    if good_plain and ours:
+        base = min(good_plain, key=lambda r: r["cpu_seconds"])
+        print(f"screened vs {base['kernel']} (fastest plain kernel within 2 %): "
+              f"{base['cpu_seconds'] / ours[0]['cpu_seconds']:.1f}× less CPU time, ATE "
+              f"{ours[0]['ate_m']:.4f} vs {base['ate_m']:.4f} m")
+    return {"outlier_free": {"ate_m": free_ate, "seconds": free_wall, "cpu_seconds": free_cpu},
+            "outliers": int(c.is_outlier.sum()), "kernels": rows}
+
+
+def curve_graphs(data: Path):
+    pg = data / "posegraph"
+    return {
+        "M3500": (pg / "vertigo/manhattan-olson/manhattanOlson3500.g2o",
+                  pg / "vertigo/manhattan-groundtruth/manhattanOlson3500_nodes_groundTruth.dat"),
+        "CSAIL": (pg / "sesync/CSAIL.g2o", None),
+        "intel": (pg / "sesync/intel.g2o", None),
+        "city10000": (pg / "sesync/city10000.g2o.gz", pg / "isam/groundtruth/city10000_groundtruth.txt"),
+    }
+
+
+def ate_curves(data: Path, levels, kernels, seed: int = 0) -> dict:
+    from rsm_graph.io.g2o import read_graph
+    from rsm_graph.study.compare import compare
+    from rsm_graph.study.ground_truth import read_ground_truth
+    from rsm_graph.study.outliers import parse_specs
+
+    out = {}
+    for name, (gpath, gt) in curve_graphs(data).items():
+        graph = read_graph(gpath)
+        truth = read_ground_truth(gt) if gt else None
+        out[name] = {"ground_truth": str(gt) if gt else "outlier-free optimum", "levels": list(levels),
+                     "ate": {k: [] for k in kernels}, "seconds": {k: [] for k in kernels}}
+        for n in levels:
+            specs = parse_specs(f"random:{n}") if n else []
+            rep = compare(graph, kernels, truth=truth, specs=specs, seed=seed)
+            out[name]["outlier_free_ate"] = rep["outlier_free"]["ate_m"]
+            for r in rep["kernels"]:
+                out[name]["ate"][r["kernel"]].append(r["ate_m"])
+                out[name]["seconds"][r["kernel"]].append(r["seconds"])
+            print(f"{name:<10} {n:>5} outliers: " + "  ".join(
+                f"{r['kernel']} {r['ate_m']:.3f} m/{r['seconds']:.2f}s" for r in rep["kernels"]), flush=True)
+    return out
+
+
+def plot_curves(curves: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rsm_graph.atomic import atomic_write
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.8), squeeze=False)
+    for ax, (name, c) in zip(axes[0], curves.items()):
+        for k, ys in c["ate"].items():
+            ax.plot(c["levels"][:len(ys)], ys, marker="o", ms=3, label=k, lw=2.2 if k.startswith("screened") else 1)
+        ax.axhline(c["outlier_free_ate"], color="k", ls="--", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_title(f"{name} (vs {'GT' if c['ground_truth'] != 'outlier-free optimum' else 'outlier-free opt.'})")
+        ax.set_xlabel("random outliers")
+        ax.set_ylabel("ATE (m)")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+
+
+def pipeline_study(graph_path: Path, n: int) -> dict:
+    from rsm_graph.io.g2o import read_graph
+    from rsm_graph.study.compare import compare, table
+    from rsm_graph.study.outliers import parse_specs
+
+    graph = read_graph(graph_path)
+    rep = compare(graph, ["none", "huber", "tukey", "geman_mcclure", "dcs", "screened"],
+                  specs=parse_specs(f"random:{n},local-group:{n // 5}"), seed=0)
+    print("\n" + table(rep))
+    return rep
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer kernels and outlier levels, no GNC")
+    ap.add_argument("--skip-gnc", action="store_true", help="leave GNC out of the M3500 table (minutes each)")
+    ap.add_argument("--no-curves", action="store_true")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", default="kernels_results", help="folder for kernels.json and the plots")
+    ap.add_argument("--pipeline-graph", help="graph.g2o of an `rsm-graph run` for part 3")
+    args = ap.parse_args()
+    data = shared_data()
+    print(pin_one_core())
+    import rsm_graph.study.solve  # noqa: F401  (imports outside the timings)
+
+    methods = [m for m in ALL if not ((args.quick or args.skip_gnc) and m.startswith("gnc"))]
+    result = {"m3500": m3500_table(data, methods, 3 if args.quick else args.repeats)}
+    out = Path(args.out)
+    from rsm_graph.atomic import write_text
+
+    if not args.no_curves:
+        levels = [0, 500, 2000] if args.quick else [0, 250, 500, 1000, 1500, 2000]
+        kernels = QUICK_CURVE_KERNELS if args.quick else CURVE_KERNELS
+        print("\nATE vs random outliers:")
+        result["curves"] = ate_curves(data, levels, kernels)
+        plot_curves(result["curves"], out / "ate_vs_outliers.png")
+        print(f"plot: {out / 'ate_vs_outliers.png'}")
+    if args.pipeline_graph and Path(args.pipeline_graph).exists():
+        result["pipeline"] = pipeline_study(Path(args.pipeline_graph), 100)
+    write_text(out / "kernels.json", json.dumps(result, indent=1, default=float) + "\n")
+    print(f"results: {out / 'kernels.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

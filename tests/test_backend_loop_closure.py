@@ -1,0 +1,113 @@
+"""Loop-closure candidates and verification, and the pipeline's pose interpolation."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from rsm_graph import se2
+from rsm_graph.backend.loop_closure import LoopClosureConfig, candidates, drift_covariance, mahalanobis2, verify
+from rsm_graph.pipeline import odometry_interpolate
+
+
+def _circle(n=100, radius=5.0):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    poses = np.column_stack([radius * np.cos(t), radius * np.sin(t), se2.wrap_angle(t + np.pi / 2)])
+    step = 2 * np.pi * radius / n
+    return poses, np.arange(n) * step
+
+
+def test_candidates_need_proximity_and_enough_path_between():
+    poses, travelled = _circle()
+    cfg = LoopClosureConfig(search_radius=1.0, min_travel=10.0, max_candidates=3)
+    # the last pose is next to the first one, 31 m of path later
+    c = candidates(99, poses, travelled, cfg, spacing=1)
+    assert c and c[0] == 0
+    assert all(np.hypot(*(poses[j, :2] - poses[99, :2])) <= 1.0 for j in c)
+    assert all(travelled[99] - travelled[j] >= 10.0 for j in c)
+    # halfway round the circle nothing old is near
+    assert candidates(50, poses, travelled, cfg) == []
+    # neighbours along the path are never candidates, however close
+    assert candidates(99, poses, travelled, LoopClosureConfig(search_radius=1.0, min_travel=40.0)) == []
+
+
+def test_candidates_are_nearest_first_and_spaced():
+    poses, travelled = _circle(n=400)
+    cfg = LoopClosureConfig(search_radius=2.0, min_travel=10.0, max_candidates=3)
+    c = candidates(399, poses, travelled, cfg, spacing=5)
+    d = [np.hypot(*(poses[j, :2] - poses[399, :2])) for j in c]
+    assert d == sorted(d) and len(c) == 3
+    assert min(abs(a - b) for a in c for b in c if a != b) >= 5
+
+
+def _match(pose, cov=np.diag([1e-4, 1e-4, 1e-5]), inlier=0.9, converged=True, degenerate=False):
+    import gtsam
+
+    return SimpleNamespace(pose=gtsam.Pose2(*pose), covariance=cov, inlier_ratio=inlier, converged=converged,
+                           degenerate=degenerate)
+
+
+def test_verify_accepts_consistent_and_gates_inconsistent_matches():
+    cfg = LoopClosureConfig(min_inlier_ratio=0.6, drift_per_m=0.01, drift_deg_per_m=0.1, gate_probability=0.99)
+    pred = np.array([1.0, 0.5, 0.2])
+    assert verify(_match(pred + [0.05, 0.0, 0.0]), pred, 20.0, cfg).accepted
+    far = verify(_match(pred + [1.5, 0.0, 0.0]), pred, 20.0, cfg)
+    assert not far.accepted and "gate" in far.reason and far.chi2 > 11.3
+    assert not verify(_match(pred, inlier=0.3), pred, 20.0, cfg).accepted
+    assert not verify(_match(pred, converged=False), pred, 20.0, cfg).accepted
+    assert not verify(_match(pred, degenerate=True), pred, 20.0, cfg).accepted
+    # the gate widens with the path length the drift could accumulate over
+    assert verify(_match(pred + [1.5, 0.0, 0.0]), pred, 500.0, cfg).accepted
+
+
+def test_mahalanobis_uses_x_y_theta_order():
+    cov = np.diag([0.1 ** 2, 0.2 ** 2, 0.05 ** 2])
+    assert mahalanobis2([0, 0, 0], [0.1, 0, 0], cov) == pytest.approx(1.0)
+    assert mahalanobis2([0, 0, 0], [0, 0.2, 0], cov) == pytest.approx(1.0)
+    assert mahalanobis2([0, 0, 0], [0, 0, 0.05], cov) == pytest.approx(1.0)
+    assert np.allclose(np.diag(drift_covariance(10.0, LoopClosureConfig(drift_per_m=0.01, drift_deg_per_m=1.0))),
+                       [0.01, 0.01, np.radians(10.0) ** 2])
+
+
+def test_odometry_interpolation_hits_both_keyframes_and_is_odometry_when_consistent():
+    odom_a, odom_b = np.array([1.0, 2.0, 0.3]), np.array([1.8, 2.4, 0.6])
+    odom_s = se2.interpolate(odom_a, odom_b, 0.4)
+    est_a = np.array([-3.0, 0.5, -1.0])
+    est_b_consistent = se2.compose(est_a, se2.between(odom_a, odom_b))
+    # odometry agrees with the optimised keyframes: the scan sits exactly where odometry puts it
+    p = odometry_interpolate(est_a, est_b_consistent, odom_a, odom_b, odom_s, 0.4)
+    np.testing.assert_allclose(p, se2.compose(est_a, se2.between(odom_a, odom_s)), atol=1e-12)
+    est_b = se2.compose(est_b_consistent, [0.1, -0.05, 0.04])
+    np.testing.assert_allclose(odometry_interpolate(est_a, est_b, odom_a, odom_b, odom_a, 0.0), est_a, atol=1e-12)
+    np.testing.assert_allclose(odometry_interpolate(est_a, est_b, odom_a, odom_b, odom_b, 1.0), est_b, atol=1e-12)
+
+
+def test_degenerate_loop_is_rejected_or_kept_only_across_its_weak_direction():
+    cfg = LoopClosureConfig(min_inlier_ratio=0.6, drift_per_m=0.01, drift_deg_per_m=0.1)
+    pred = np.array([1.0, 0.0, 0.0])
+    m = _match(pred + [0.8, 0.0, 0.0], degenerate=True)  # wrong along the corridor (x) only
+    m.weak_direction = np.array([1.0, 0.0, 0.0])
+    assert not verify(m, pred, 20.0, cfg).accepted
+    kept = verify(m, pred, 20.0, cfg, degenerate_sigma=1.0)
+    assert kept.accepted
+    assert kept.covariance[0, 0] == pytest.approx(1e-4 + 1.0)
+    assert kept.covariance[1, 1] == pytest.approx(1e-4) and kept.covariance[2, 2] == pytest.approx(1e-5)
+    m.pose = __import__("gtsam").Pose2(1.0, 1.2, 0.0)  # 6 drift sigmas across the corridor: still gated
+    assert not verify(m, pred, 20.0, cfg, degenerate_sigma=1.0).accepted
+
+
+def test_fuse_takes_the_weak_direction_from_odometry_and_ignores_gross_odometry_errors():
+    from rsm_graph.pipeline import fuse
+
+    match = np.array([0.30, 0.00, 0.00])
+    corridor = np.diag([1.0, 1e-6, 1e-8])  # the match cannot see x (along the corridor)
+    odom = np.array([0.36, 0.02, 0.01])
+    ocov = np.diag([0.03 ** 2, 0.03 ** 2, 0.02 ** 2])
+    f = fuse(match, corridor, odom, ocov)
+    assert f[0] == pytest.approx(0.36, abs=1e-3)  # x from odometry
+    assert abs(f[1]) < 1e-3 and abs(f[2]) < 1e-4  # y, θ from the match
+    confident = fuse(match, np.diag([1e-6, 1e-6, 1e-8]), odom, ocov)
+    np.testing.assert_allclose(confident, match, atol=2e-3)
+    # odometry that jumped (frozen encoders catching up) is far outside the gate: the match stands
+    np.testing.assert_array_equal(fuse(match, corridor, [0.3, 0.0, 1.4], ocov), match)
