@@ -19,19 +19,10 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import REPO, median  # noqa: E402
 
 sys.path.insert(0, str(REPO))
-
-
-def _score(stamps, poses, gt_stamps, gt, relations):
-    from rsm_graph.metrics import associate, ate, relation_error
-
-    i, j = associate(stamps, gt_stamps)
-    return ate(np.asarray(poses)[i], gt[j]).rmse, relation_error(stamps, poses, relations).trans_mean
 
 
 def one_seed(seed: int, duration: float | None, workdir: Path, pool) -> dict:
@@ -41,7 +32,7 @@ def one_seed(seed: int, duration: float | None, workdir: Path, pool) -> dict:
     from rsm_graph.io.scans import read_scans
     from rsm_graph.io.tum import read_tum
     from rsm_graph.pipeline import load_config
-    from rsm_graph.sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory
+    from rsm_graph.sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory, score_trajectory
     from rsm_graph.sim.simulate import SimConfig, generate, write_log
     from rsm_graph.sim.world import load_world
 
@@ -56,12 +47,13 @@ def one_seed(seed: int, duration: float | None, workdir: Path, pool) -> dict:
     rel = read_relations(paths["relations"])
     rs, rp, rrep = robust.result()
     ps, pp, _ = plain.result()
-    det = dynamic_detection(list(read_scans(paths["log"])), rp, log.on_mover, load_config(config).matcher)
-    ate_r, rel_r = _score(rs, rp, gt_stamps, gt, rel)
-    ate_p, rel_p = _score(ps, pp, gt_stamps, gt, rel)
+    det, _ = dynamic_detection(list(read_scans(paths["log"])), rp, log.on_mover, load_config(config).matcher)
+    r = score_trajectory(rs, rp, gt_stamps, gt, rel)
+    p = score_trajectory(ps, pp, gt_stamps, gt, rel)
     return dict(seed=seed, scans=len(log.stamps), sim_scans_per_s=len(log.stamps) / sim_s,
-                pipeline_s=rrep["timings_s"]["total"], ate_robust=ate_r, ate_l2=ate_p, ratio=ate_p / ate_r,
-                rel_robust=rel_r, rel_l2=rel_p, precision=det.precision, recall=det.recall)
+                pipeline_s=rrep["timings_s"]["total"], ate_robust=r["ate_rmse_m"], ate_l2=p["ate_rmse_m"],
+                ratio=p["ate_rmse_m"] / r["ate_rmse_m"], rel_robust=r["rel_trans_m"], rel_l2=p["rel_trans_m"],
+                precision=det.precision, recall=det.recall)
 
 
 def main() -> int:

@@ -48,7 +48,7 @@ def timed_solve(graph, method, repeats: int):
 
 def m3500_table(data: Path, methods, repeats: int) -> dict:
     from rsm_graph.io.g2o import read_graph
-    from rsm_graph.study.compare import evaluate
+    from rsm_graph.study.compare import evaluate, method_constant
     from rsm_graph.study.ground_truth import common, read_ground_truth
     from rsm_graph.metrics import ate
     from rsm_graph.study.outliers import inject, parse_specs
@@ -71,7 +71,7 @@ def m3500_table(data: Path, methods, repeats: int) -> dict:
         m = parse_method(name)
         reps = repeats if m.screened else 1
         sol, wall, cpu = timed_solve(c.graph, m, reps)
-        r = evaluate(sol, truth, is_out, name).__dict__
+        r = evaluate(sol, truth, is_out, name, method_constant(m)).__dict__
         r.update(seconds=wall, cpu_seconds=cpu, repeats=reps, ratio_to_free=r["ate_m"] / free_ate)
         rows.append(r)
         prec = "-" if r["precision"] is None else f"{r['precision']:.3f}"

@@ -39,7 +39,7 @@ loop_closure:
   search_radius: 4.0
   min_travel: 10.0
   every: 3
-  max_candidates: 2
+  max_candidates: 1
   submap_keyframes: 5
   min_inlier_ratio: 0.6
   gate_probability: 0.999
@@ -47,7 +47,9 @@ loop_closure:
   drift_deg_per_m: 0.5
   search_window_xy: 1.5
   search_window_theta: 20.0
-  optimize_every: 10
+  optimize_every: 50
+  reoptimize_xy: 0.2
+  reoptimize_deg: 2.0
 backend:
   optimizer: lm
   kernel: cauchy

@@ -324,6 +324,10 @@ class _Tracker:
         source = self._submap(range(max(0, i - self.cfg.submap.keyframes + 1), i + 1), i)
         if len(source) < self.cfg.preprocess.min_points:
             return
+        correcting = False
+        # right after an accepted loop closure the estimate here is already corrected: a local match
+        # (searching only if it looks bad) suffices, and one loop closure per search keeps it anchored
+        tracking = i - self.last_loop_kf <= 2 * lc.every
         for j in cands:
             lo, hi = max(0, j - lc.submap_keyframes), min(i, j + lc.submap_keyframes + 1)
             target_pts = self._submap(range(lo, hi), j)
@@ -331,9 +335,6 @@ class _Tracker:
                 continue
             predicted = se2.between(poses[j], poses[i])
             self.stats.loops_tried += 1
-            # right after an accepted loop closure the estimate here is already corrected: a local match
-            # (searching only if it looks bad) suffices; otherwise search the whole window
-            tracking = i - self.last_loop_kf <= 2 * lc.every
             match = self._match(source, prepare_target(target_pts, self.loop_matcher), predicted,
                                 config=self.loop_matcher, initial_search="auto" if tracking else "always")
             verdict = loop_closure.verify(match, predicted, travelled[i] - travelled[j], lc,
@@ -349,7 +350,13 @@ class _Tracker:
             self.loops.append((j, i))
             self.last_loop_kf = i
             self._since_opt += 1
-        if self._since_opt >= lc.optimize_every:
+            # a loop that disagrees clearly with the estimate will move the graph: re-optimise now so that
+            # the next candidates are searched (locally, when tracking) around the corrected estimate
+            d = se2.between(predicted, se2.from_pose2(match.pose))
+            correcting |= bool(np.hypot(d[0], d[1]) > lc.reoptimize_xy or abs(np.degrees(d[2])) > lc.reoptimize_deg)
+            if tracking:
+                break
+        if correcting or self._since_opt >= lc.optimize_every:
             self._reoptimize()
 
     def _reoptimize(self) -> None:

@@ -34,3 +34,15 @@ def test_atomic_directory_swaps_in_whole_or_leaves_old(tmp_path):
         (d / "c.txt").write_text("2")
     assert sorted(os.listdir(out)) == ["c.txt"]
     assert sorted(os.listdir(tmp_path)) == ["run"]
+
+
+def test_outputs_get_ordinary_permissions(tmp_path):
+    old = os.umask(0o022)
+    try:
+        write_text(tmp_path / "f.txt", "x")
+        with atomic_directory(tmp_path / "d") as d:
+            (d / "g.txt").write_text("y")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "f.txt").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "d").stat().st_mode & 0o777 == 0o755

@@ -186,3 +186,20 @@ def test_config_is_validated_through_from_dict():
         from_dict(MatchConfig, {"keep_ratio": 1.5})
     with pytest.raises(ConfigError):
         from_dict(MatchConfig, {"min_correspondence_distance": 2.0, "max_correspondence_distance": 1.0})
+
+
+def test_thinning_keeps_one_point_per_spacing_and_results_cover_every_point():
+    from rsm_graph.frontend.correspondences import thin_along_scan
+
+    xs = np.linspace(0, 10, 1001)                       # 1 cm apart along a line
+    line = np.c_[xs, np.zeros_like(xs)]
+    keep = thin_along_scan(line, 0.1)
+    assert len(keep) == 101 and keep[0] == 0
+    np.testing.assert_allclose(np.diff(line[keep, 0]), 0.1, atol=0.011)
+    assert thin_along_scan(line[:20], 0.1) is None       # too few points to thin
+    assert thin_along_scan(line, 0.0) is None
+    pair = scene_pair("room", 6, 0.2)
+    r = match_scans(pair.source, pair.target, pair.true_pose)
+    assert r.weights.shape == r.dynamic.shape == r.residuals.shape == (len(pair.source),)
+    dense = match_scans(pair.source, pair.target, pair.true_pose, MatchConfig(source_spacing=0.0))
+    assert _err(pair.true_pose, r)[0] < 0.01 and _err(pair.true_pose, dense)[0] < 0.01

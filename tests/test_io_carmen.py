@@ -206,3 +206,11 @@ def test_write_carmen_flaser_round_trip_and_geometry_check(tmp_path):
 def test_laser_found_after_a_long_header(tmp_path):
     text = "".join(f"PARAM p{i} 1 0 h 0\n" for i in range(6000)) + _flaser([1, 1, 1], (0, 0, 0), (0, 0, 0), 1.0)
     assert len(list(read_scans(_log(tmp_path, text)))) == 1
+
+
+def test_write_carmen_without_finite_max_range(tmp_path):
+    r = [1.0, np.inf, np.nan, 2.0]
+    for fmt, start, inc in (("ROBOTLASER1", -0.3, 0.2), ("FLASER", -math.pi / 2, math.pi / 3)):
+        write_carmen(tmp_path / "a.clf", [make_scan(1.0, r, start, inc, 0.0, math.inf, odom=(0, 0, 0))], fmt=fmt)
+        (b,) = list(read_scans(tmp_path / "a.clf"))
+        assert b.valid.tolist() == [True, False, False, True] and b.range_max == math.inf

@@ -177,3 +177,12 @@ def test_odometry_going_back_is_an_error_naming_the_message(tmp_path):
         list(read_scans(bag))
     r = read_scans(bag, skip_bad=True)
     assert len(list(r)) == 3 and r.stats.skipped == 1
+
+
+def test_reader_closes_early_as_context_manager(tmp_path):
+    bag = write_ros2_bag(tmp_path / "b")
+    with read_scans(bag) as r:
+        first = next(r)
+    assert first.stamp == pytest.approx(1.05)
+    with pytest.raises(StopIteration):
+        next(r)

@@ -17,6 +17,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
 START, END = "<!-- config-reference:start -->", "<!-- config-reference:end -->"
+SIM_START, SIM_END = "<!-- sim-reference:start -->", "<!-- sim-reference:end -->"
 
 
 def _default_text(value) -> str:
@@ -29,12 +30,12 @@ def _default_text(value) -> str:
     return str(value)
 
 
-def config_reference() -> str:
+def config_reference(cls=None) -> str:
     from rsm_graph.config import describe
     from rsm_graph.pipeline import PipelineConfig
 
     lines = ["| key | type | default | meaning |", "|---|---|---|---|"]
-    for key, tp, default, help_text in describe(PipelineConfig):
+    for key, tp, default, help_text in describe(cls or PipelineConfig):
         cell = help_text.replace("|", "\\|")
         lines.append(f"| `{key}` | {tp.replace('|', 'or')} | `{_default_text(default)}` | {cell} |")
     return "\n".join(lines)
@@ -58,11 +59,21 @@ def _shell_commands(text: str) -> list[str]:
     return cmds
 
 
+def _sim_reference() -> str:
+    from rsm_graph.sim.simulate import SimConfig
+
+    return config_reference(SimConfig)
+
+
+def _between(text: str, start: str, end: str) -> str:
+    assert start in text and end in text, f"README lacks the {start} / {end} markers"
+    return text.split(start, 1)[1].split(end, 1)[0].strip()
+
+
 def test_config_reference_is_generated_from_the_code():
-    text = _readme()
-    assert START in text and END in text, "README lacks the config-reference markers"
-    current = text.split(START, 1)[1].split(END, 1)[0].strip()
-    assert current == config_reference(), "README config reference is stale: run .venv/bin/python tests/test_readme.py"
+    stale = "is stale: run .venv/bin/python tests/test_readme.py"
+    assert _between(_readme(), START, END) == config_reference(), "README config reference " + stale
+    assert _between(_readme(), SIM_START, SIM_END) == _sim_reference(), "README simulator reference " + stale
 
 
 def test_every_config_key_named_in_the_readme_exists():
@@ -71,11 +82,13 @@ def test_every_config_key_named_in_the_readme_exists():
 
     keys = {k for k, *_ in describe(PipelineConfig)}
     sections = {k.split(".")[0] for k in keys}
-    outside = _readme().replace(_readme().split(START, 1)[1].split(END, 1)[0], "")
+    outside = _readme().replace(_between(_readme(), START, END), "").replace(_between(_readme(), SIM_START, SIM_END), "")
     # dotted keys written as `section.key` in prose, and keys of YAML examples under a known section
     named = {k for k in re.findall(r"`((?:%s)\.[a-z_.]+)`" % "|".join(sorted(sections)), outside)
              if not re.search(r"\.(tum|g2o|yaml|json|png|pgm|py|csv)$", k)}  # file names, not keys
     for block in re.findall(r"```yaml\n(.*?)```", outside, flags=re.S):
+        if block.startswith("# simulator"):
+            continue  # checked against SimConfig below
         section = None
         for line in block.splitlines():
             m = re.match(r"^([a-z_]+):", line)
@@ -89,6 +102,20 @@ def test_every_config_key_named_in_the_readme_exists():
     assert named, "the README names no config keys"
     unknown = sorted(k for k in named if k not in keys and not any(x.startswith(k + ".") for x in keys))
     assert not unknown, f"README names config keys that do not exist: {unknown}"
+
+
+def test_readme_yaml_examples_are_valid_configs():
+    import yaml
+
+    from rsm_graph.config import from_dict
+    from rsm_graph.pipeline import PipelineConfig
+    from rsm_graph.sim.simulate import SimConfig
+
+    blocks = re.findall(r"```yaml\n(.*?)```", _readme(), flags=re.S)
+    assert len(blocks) >= 2
+    for block in blocks:
+        cls = SimConfig if block.startswith("# simulator") else PipelineConfig
+        from_dict(cls, yaml.safe_load(block))  # raises ConfigError on an unknown key or a bad value
 
 
 def test_quickstart_is_exactly_make_demo_and_make_test():
@@ -121,6 +148,19 @@ def test_every_readme_command_exists_and_parses():
                 assert (REPO / script).exists(), f"README runs a missing script: {cmd}"
 
 
+def test_readme_states_the_demo_log_command_the_tests_check():
+    from rsm_graph.commands.demo import REGENERATE
+    from test_sim_simulate import DEMO_ARGS
+
+    from rsm_graph.cli import build_parser
+
+    assert REGENERATE in _readme()
+    parser = build_parser()
+    documented = vars(parser.parse_args(shlex.split(REGENERATE)[1:]))
+    tested = vars(parser.parse_args(DEMO_ARGS + ["--out", "data"]))
+    assert {k: v for k, v in documented.items() if k != "_main"} == {k: v for k, v in tested.items() if k != "_main"}
+
+
 def test_readme_files_exist():
     for path in re.findall(r"`((?:data|configs|benchmarks|rsm_graph|tests)/[\w./-]+)`", _readme()):
         assert (REPO / path).exists(), f"README mentions a missing file: {path}"
@@ -135,9 +175,13 @@ def test_python_api_example_runs(capsys, monkeypatch):
     assert capsys.readouterr().out.strip(), "the example prints nothing"
 
 
+def _replace(text: str, start: str, end: str, body: str) -> str:
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    return f"{head}{start}\n{body}\n{end}{tail}"
+
+
 if __name__ == "__main__":
-    text = _readme()
-    head, rest = text.split(START, 1)
-    _, tail = rest.split(END, 1)
-    README.write_text(f"{head}{START}\n{config_reference()}\n{END}{tail}", encoding="utf-8")
-    print(f"rewrote the config reference in {README}", file=sys.stderr)
+    text = _replace(_readme(), START, END, config_reference())
+    README.write_text(_replace(text, SIM_START, SIM_END, _sim_reference()), encoding="utf-8")
+    print(f"rewrote the config references in {README}", file=sys.stderr)

@@ -29,7 +29,7 @@ class LoopClosureConfig:
         min=0.0, help="metres of path between two keyframes before they may form a loop closure"))
     every: int = field(default=3, metadata=dict(
         min=1, help="search for loop closures at every n-th keyframe"))
-    max_candidates: int = field(default=2, metadata=dict(
+    max_candidates: int = field(default=1, metadata=dict(
         min=1, help="candidates verified per search (nearest first, mutually spaced)"))
     submap_keyframes: int = field(default=5, metadata=dict(
         min=0, help="keyframes on either side of the old keyframe merged into the loop target submap"))
@@ -45,9 +45,13 @@ class LoopClosureConfig:
         positive=True, help="metres: half-width of the correlative search around the predicted loop pose"))
     search_window_theta: float = field(default=20.0, metadata=dict(
         positive=True, help="degrees: half-width of the correlative search in heading"))
-    optimize_every: int = field(default=10, metadata=dict(
-        min=1, help="re-optimise the graph after this many accepted loop closures (candidate search then "
-                    "uses the corrected estimate)"))
+    optimize_every: int = field(default=50, metadata=dict(
+        min=1, help="re-optimise the graph after this many accepted loop closures"))
+    reoptimize_xy: float = field(default=0.2, metadata=dict(
+        positive=True, help="metres: a new loop closure disagreeing with the estimate by more than this (or "
+                            "reoptimize_deg) triggers an immediate re-optimisation, so that later candidates are "
+                            "searched around the corrected estimate"))
+    reoptimize_deg: float = field(default=2.0, metadata=dict(positive=True, help="degrees (see reoptimize_xy)"))
 
     def __post_init__(self):
         if self.gate_probability not in _CHI2_3:

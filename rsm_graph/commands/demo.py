@@ -44,7 +44,7 @@ def _companions(log: Path) -> dict[str, Path]:
     return paths
 
 
-def _summary_lines(report: dict, scores: dict, detection, out: Path) -> list[str]:
+def _summary_lines(report: dict, scores: dict, detection, persistence_only, out: Path) -> list[str]:
     lc = report["loop_closures"]
     kfm = report["edges"]["keyframe_matches"]
     nkf = report["edges"]["nonkeyframe_matches"]
@@ -65,25 +65,17 @@ def _summary_lines(report: dict, scores: dict, detection, out: Path) -> list[str
         lines.append(f"ATE of L2 / ATE of robust: {plain / robust:.1f}x")
     lines += ["", f"dynamic points (front end vs simulator labels, {detection.scans} scans, "
                   f"{detection.mover_points} of {detection.points} returns on movers): "
-                  f"precision {detection.precision:.2f}, recall {detection.recall:.2f}"]
+                  f"precision {detection.precision:.2f}, recall {detection.recall:.2f} "
+                  f"(persistence filter alone: precision {persistence_only.precision:.2f}, "
+                  f"recall {persistence_only.recall:.2f})"]
     lines += ["", f"outputs in {out}/ (trajectory.tum, keyframes.tum, graph.g2o, map.pgm/.yaml, trajectory.png, "
                   f"report.json, demo.json)"]
     return lines
 
 
-def _scores(stamps, poses, gt_stamps, gt, relations) -> dict:
-    import numpy as np
-
-    from ..errors import RsmError
-    from ..metrics import associate, ate, relation_error
-
-    i, j = associate(stamps, gt_stamps)
-    if len(i) < len(gt_stamps):
-        raise RsmError(f"the trajectory misses {len(gt_stamps) - len(i)} ground-truth stamps")
-    a = ate(np.asarray(poses)[i], gt[j])
-    r = relation_error(stamps, poses, relations)
-    return {"ate_rmse_m": float(a.rmse), "ate_max_m": float(a.max), "rel_trans_m": float(r.trans_mean),
-            "rel_rot_deg": float(r.rot_mean_deg), "relations_used": int(r.n_used)}
+def _finite(d: dict) -> dict:
+    """NaN (e.g. the precision of no flags at all) as null, so that demo.json stays valid JSON."""
+    return {k: (None if isinstance(v, float) and v != v else v) for k, v in d.items()}
 
 
 def main(args) -> int:
@@ -104,7 +96,7 @@ def main(args) -> int:
     from ..io.scans import read_scans
     from ..io.tum import read_tum, write_tum
     from ..pipeline import load_config, run_pipeline, write_outputs
-    from ..sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory
+    from ..sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory, score_trajectory
     from ..sim.simulate import read_labels
 
     log = Path(args.log)
@@ -132,20 +124,23 @@ def main(args) -> int:
         result = run_pipeline(str(log), config, progress=not args.no_progress)
         if not args.no_progress:
             print("scoring the front end's dynamic points against the simulator's labels ...", file=sys.stderr)
-        detection = dynamic_detection(scans, result.poses, labels, config.matcher)
+        detection, persistence_only = dynamic_detection(scans, result.poses, labels, config.matcher)
         if baseline is not None:
             base = baseline.result()
     finally:
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
 
-    odometry = np.array([se2.compose(s.odom_xyt(), se2.from_pose2(s.laser_offset)) for s in scans])
-    scores = {"odometry only": _scores(stamps, odometry, gt_stamps, gt, relations),
-              "robust default": _scores(result.stamps, result.poses, gt_stamps, gt, relations)}
-    trajectories = {"ground truth": gt, "robust default": result.poses}
+    scores = {}
+    if all(s.odom is not None for s in scans):
+        odometry = np.array([se2.compose(s.odom_xyt(), se2.from_pose2(s.laser_offset)) for s in scans])
+        scores["odometry only"] = score_trajectory(stamps, odometry, gt_stamps, gt, relations)
+    scores["robust default"] = score_trajectory(result.stamps, result.poses, gt_stamps, gt, relations)
+    trajectories = {}
     if base is not None:
-        scores["L2, no edge policy"] = _scores(base[0], base[1], gt_stamps, gt, relations)
+        scores["L2, no edge policy"] = score_trajectory(base[0], base[1], gt_stamps, gt, relations)
         trajectories["L2, no edge policy"] = base[1]
+    trajectories.update({"robust default": result.poses, "ground truth": gt})  # ground truth drawn on top
 
     out = Path(args.out)
     # our own trajectory.png (ground truth and both estimates) replaces the run's
@@ -159,10 +154,12 @@ def main(args) -> int:
         kf = result.keyframe_poses
         plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories=trajectories,
                             loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
-                            title="rsm-graph demo: simulated warehouse with moving people")
+                            title=f"rsm-graph demo: {log.name}, ground truth and estimates")
         summary = {"log": str(log), "scores": scores,
-                   "dynamic_points": {**detection.__dict__, "f1": detection.f1()},
+                   "dynamic_points": _finite({**detection.__dict__, "f1": detection.f1()}),
+                   "dynamic_points_persistence_filter": _finite({**persistence_only.__dict__,
+                                                                 "f1": persistence_only.f1()}),
                    "baseline_overrides": BASELINE_OVERRIDES if base is not None else None}
-        write_text(tmp / "demo.json", json.dumps(summary, indent=2) + "\n")
-    print("\n".join(_summary_lines(result.report, scores, detection, out)))
+        write_text(tmp / "demo.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    print("\n".join(_summary_lines(result.report, scores, detection, persistence_only, out)))
     return 0

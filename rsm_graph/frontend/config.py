@@ -32,7 +32,7 @@ class PersistenceConfig:
 
 @dataclass(frozen=True)
 class MatchConfig:
-    kernel: Kernel = field(default="huber", metadata=dict(
+    kernel: Kernel = field(default="cauchy", metadata=dict(
         help="robust kernel for IRLS weights w = psi(s)/s; 'em' = Gaussian+uniform mixture responsibilities"))
     metric: Literal["point_to_point", "point_to_line"] = field(default="point_to_line", metadata=dict(
         help="residual: point-to-line uses target normals (falls back to point-to-point where none fit)"))

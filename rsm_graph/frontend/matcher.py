@@ -184,15 +184,22 @@ def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched
         moved_by = float(np.hypot(xi[0], xi[1]) + abs(xi[2]) * reach)
         reuse = ev.corr if moved_by < cfg.reuse_distance and cfg.keep_ratio == 1.0 else None
     return _finish(pose, full_source, target, gate, cfg, full_prior, em_state, history, it, converged,
-                   searched)
+                   searched, polish=keep is not None)
 
 
 def _finish(pose, source, target, gate, cfg, prior, em_state, history, iterations, converged, searched,
-            ev=None):
+            ev=None, polish=False):
     if ev is None:
         # judged without trimming: trimming steers the iterations, but a trimmed point may be an inlier
         final_cfg = cfg if cfg.keep_ratio == 1.0 else replace(cfg, keep_ratio=1.0)
         ev = _Evaluation(pose, source, target, gate, final_cfg, prior, em_state)
+        if polish:
+            # the iterations ran on a thinned source: one Gauss–Newton step on every point makes the
+            # estimate the one the covariance below describes (the step is ~1 mm, so the evaluation
+            # made before it still stands for weights, inliers and the covariance)
+            xi = ev.step()
+            if xi is not None:
+                pose = _retract(pose, xi)
     n = len(source)
     if np.count_nonzero(ev.w > 0) < 3:
         return _failed(pose, n, history, iterations, searched)

@@ -202,7 +202,6 @@ def read_carmen(path: str | os.PathLike, scan_topic: str | None = None, skip_bad
             yield with_odom(s, pose)
 
 
-
 def _parse_laser(word, tokens, path, lineno, params: _Params, spacing, range_max) -> Scan:
     if word in OLD_LASERS:
         n = _count(tokens, 1, path, lineno, word)
@@ -275,9 +274,10 @@ def carmen_lines(scans: Iterable[Scan], fmt: str = "ROBOTLASER1", host: str = "r
             t, (x, y, th) = odo[oi]
             yield f"ODOM {_fmt(x)} {_fmt(y)} {_fmt(th)} 0 0 0 {_fmt(t)} {host} {_fmt(t)}"
             oi += 1
-        # readings that are not valid are written as range_max: CARMEN's own "no return" code
-        rmax = scan.range_max if math.isfinite(scan.range_max) else 0.0
-        r = np.where(scan.valid, scan.ranges, rmax)
+        # readings that are not valid are written as range_max, CARMEN's own "no return" code (0 when
+        # there is no finite max range: the reader drops readings <= range_min = 0)
+        rmax = scan.range_max
+        r = np.where(scan.valid, scan.ranges, rmax if math.isfinite(rmax) else 0.0)
         ranges = " ".join(rf.format(v) for v in r.tolist())
         n = r.shape[0]
         odom = (0.0, 0.0, 0.0) if scan.odom is None else _pose_tuple(scan.odom)

@@ -126,8 +126,16 @@ class ScanReader:
         return next(self._it)
 
     def close(self):
+        """Stop early and release the file (a bag reader otherwise stays open until garbage-collected)."""
         if self._it is not None:
             self._it.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
 
     def __len__(self) -> int:
         """Scans in the log (before any skipping): bag index, or one pass over a text log."""

@@ -51,7 +51,8 @@ def detection_scores(flags: np.ndarray, truth: np.ndarray, scans: int = 0) -> De
 
 
 def frontend_dynamic_flags(scans, poses: np.ndarray, match_config, step: int = 5):
-    """Replay the front end on every ``step``-th scan; yield (scan index, valid-beam mask, dynamic flags).
+    """Replay the front end on every ``step``-th scan; yield (scan index, valid-beam mask, the match's
+    dynamic flags, the persistence filter's own dynamic flags).
 
     ``poses`` (N, 3) are the estimated world_T_laser of every scan (e.g. a run's trajectory).
     """
@@ -63,24 +64,44 @@ def frontend_dynamic_flags(scans, poses: np.ndarray, match_config, step: int = 5
     for k in range(0, len(scans), step):
         scan = scans[k]
         pts = scan.points()
-        prior = persistence.update(pts, poses[k]).weights if len(pts) else None
+        persisted = persistence.update(pts, poses[k]) if len(pts) else None
         if prev is not None and len(pts) >= 10 and len(prev[1]) >= 10:
             guess = se2.between(poses[prev[0]], poses[k])
-            res = match_scans(pts, prev[1], guess, match_config, prior_weights=prior)
-            yield k, np.asarray(scan.valid, bool), np.asarray(res.dynamic, bool)
+            res = match_scans(pts, prev[1], guess, match_config, prior_weights=persisted.weights)
+            yield k, np.asarray(scan.valid, bool), np.asarray(res.dynamic, bool), persisted.dynamic
         prev = (k, pts)
 
 
-def dynamic_detection(scans, poses: np.ndarray, labels: np.ndarray, match_config, step: int = 5) -> Detection:
-    """Score the front end's dynamic flags against ``labels`` (N, B): True where a beam hit a mover."""
-    flags, truth, n = [], [], 0
-    for k, valid, dyn in frontend_dynamic_flags(scans, poses, match_config, step):
-        flags.append(dyn)
+def dynamic_detection(scans, poses: np.ndarray, labels: np.ndarray, match_config,
+                      step: int = 5) -> tuple[Detection, Detection]:
+    """Score the dynamic flags against ``labels`` (N, B: True where a beam hit a mover): those of the
+    match (``MatchResult.dynamic``) and those of the persistence filter alone."""
+    match_flags, filter_flags, truth = [], [], []
+    for k, valid, dyn, persisted in frontend_dynamic_flags(scans, poses, match_config, step):
+        match_flags.append(dyn)
+        filter_flags.append(persisted)
         truth.append(labels[k][valid])
-        n += 1
-    if not flags:
-        return detection_scores(np.zeros(0, bool), np.zeros(0, bool))
-    return detection_scores(np.concatenate(flags), np.concatenate(truth), scans=n)
+    if not truth:
+        empty = detection_scores(np.zeros(0, bool), np.zeros(0, bool))
+        return empty, empty
+    t = np.concatenate(truth)
+    return (detection_scores(np.concatenate(match_flags), t, scans=len(truth)),
+            detection_scores(np.concatenate(filter_flags), t, scans=len(truth)))
+
+
+def score_trajectory(stamps, poses, gt_stamps, gt, relations) -> dict:
+    """ATE (after SE(2) alignment) against the ground truth at every one of its stamps, and the relation
+    error; an estimate that misses ground-truth stamps is an error, not a silently smaller sample."""
+    from ..errors import RsmError
+    from ..metrics import associate, ate, relation_error
+
+    i, j = associate(stamps, gt_stamps)
+    if len(i) < len(gt_stamps):
+        raise RsmError(f"the trajectory misses {len(gt_stamps) - len(i)} of {len(gt_stamps)} ground-truth stamps")
+    a = ate(np.asarray(poses)[i], np.asarray(gt)[j])
+    r = relation_error(stamps, poses, relations)
+    return {"ate_rmse_m": float(a.rmse), "ate_max_m": float(a.max), "rel_trans_m": float(r.trans_mean),
+            "rel_rot_deg": float(r.rot_mean_deg), "relations_used": int(r.n_used)}
 
 
 def run_trajectory(log_path: str, config_path: str | None = None, overrides: dict | None = None):

@@ -25,8 +25,8 @@ class LidarConfig:
                                                          help="longest range; no return is reported as this value (m)"))
     range_noise: float = field(default=0.01, metadata=dict(min=0.0, max=1.0,
                                                            help="range noise standard deviation (m)"))
-    dropout: float = field(default=0.01, metadata=dict(min=0.0, max=1.0,
-                                                       help="probability that a return is lost (reported as range_max)"))
+    dropout: float = field(default=0.01, metadata=dict(
+        min=0.0, max=1.0, help="probability that a return is lost (reported as range_max)"))
     offset: tuple[float, float, float] = field(default=(0.2, 0.0, 0.0), metadata=dict(
         help="mounting offset base_T_laser [x (m), y (m), yaw (deg)]"))
 

@@ -46,8 +46,8 @@ class OdometryConfig:
     slip_seconds: float = field(default=1.0, metadata=dict(min=0.0, max=10.0, help="duration of a slip (s)"))
     slip_gain: float = field(default=0.5, metadata=dict(min=0.0, max=5.0,
                                                         help="largest translation over-count during a slip (fraction)"))
-    slip_yaw_deg_s: float = field(default=8.0, metadata=dict(min=0.0, max=180.0,
-                                                             help="std of the yaw rate picked up during a slip (deg/s)"))
+    slip_yaw_deg_s: float = field(default=8.0, metadata=dict(
+        min=0.0, max=180.0, help="std of the yaw rate picked up during a slip (deg/s)"))
 
 
 def follow_waypoints(waypoints: np.ndarray, cfg: MotionConfig, start_heading: float | None = None,
@@ -101,7 +101,8 @@ def sample(poses: np.ndarray, dt: float, stamps_rel: np.ndarray) -> np.ndarray:
     return poses[idx]
 
 
-def slip_intervals(duration: float, cfg: OdometryConfig, rng: np.random.Generator) -> list[tuple[float, float, float, float]]:
+def slip_intervals(duration: float, cfg: OdometryConfig,
+                   rng: np.random.Generator) -> list[tuple[float, float, float, float]]:
     """(start, end, translation gain, yaw rate rad/s) of every slip event within ``duration`` seconds."""
     events = []
     if cfg.slip_per_min <= 0 or cfg.slip_seconds <= 0:

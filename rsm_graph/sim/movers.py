@@ -14,7 +14,7 @@ Path movers travel along a polyline at constant speed, back and forth (``mode: p
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Literal, Mapping
+from typing import Literal
 
 import numpy as np
 

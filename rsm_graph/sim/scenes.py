@@ -137,8 +137,8 @@ def scan(world: World, pose, movers_seg, movers_cir, beams: int, fov: float, max
     moving = ((hit >= n_seg_static) & (hit < n_seg)) | (hit >= n_seg + len(world.circles))
     ranges = ranges + rng.normal(0, noise, beams)
     ok = np.isfinite(ranges) & (ranges > 0.05) & (rng.random(beams) >= dropout)
-    pts = np.c_[ranges * np.cos(angles), ranges * np.sin(angles)][ok]
-    return pts, moving[ok]
+    r, a = ranges[ok], angles[ok]
+    return np.c_[r * np.cos(a), r * np.sin(a)], moving[ok]
 
 
 def _one_mover(rng, centre, person: bool):

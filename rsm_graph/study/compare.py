@@ -3,7 +3,8 @@
 For every method: ATE against the ground truth after SE(2) alignment (or against the outlier-free optimum
 when there is no ground truth), loop-closure precision / recall (positive = accepted as an inlier, see
 :data:`rsm_graph.study.solve.ACCEPTANCE_RULE`; precision = real among accepted, recall = accepted among
-real), LM iterations and seconds. Results are plain dicts so they cross process boundaries (Dask) as JSON.
+real), LM iterations and seconds. ``constant`` is the kernel constant in whitened units (GNC: the inlier
+threshold on the squared whitened residual). Results are plain dicts so they cross process boundaries (Dask) as JSON.
 """
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ import numpy as np
 from ..metrics import ate
 from . import outliers as outl
 from .ground_truth import common
-from .solve import ACCEPTANCE_RULE, Method, parse_method, solve
+from ..backend import noise
+from .solve import ACCEPTANCE_RULE, CHI2_3DOF_99, Method, parse_method, solve
 
 DEFAULT_METHODS = ("none", "huber", "cauchy", "tukey", "geman_mcclure", "welsch", "dcs", "gnc-tls", "gnc-gm",
                    "screened")
@@ -26,6 +28,7 @@ DEFAULT_METHODS = ("none", "huber", "cauchy", "tukey", "geman_mcclure", "welsch"
 @dataclass(frozen=True)
 class MethodResult:
     kernel: str
+    constant: float | None      # kernel constant (whitened units) or GNC inlier threshold on r²
     ate_m: float
     seconds: float
     iterations: int | None
@@ -40,13 +43,21 @@ def _ratio(a: int, b: int) -> float | None:
     return a / b if b else None
 
 
-def evaluate(sol, ref_truth: dict, is_outlier_lc: np.ndarray, label: str) -> MethodResult:
+def method_constant(m: Method) -> float | None:
+    if m.constant is not None:
+        return m.constant
+    if m.gnc:
+        return CHI2_3DOF_99
+    return noise.KERNEL_DEFAULTS["geman_mcclure" if m.screened and m.kernel == "none" else m.kernel]
+
+
+def evaluate(sol, ref_truth: dict, is_outlier_lc: np.ndarray, label: str, constant=None) -> MethodResult:
     est, ref = common(sol.ids, sol.poses, ref_truth)
     acc = sol.lc_accepted
     real = ~is_outlier_lc
     tp = int((acc & real).sum())
     return MethodResult(
-        kernel=label, ate_m=ate(est, ref).rmse, seconds=sol.seconds,
+        kernel=label, constant=constant, ate_m=ate(est, ref).rmse, seconds=sol.seconds,
         iterations=None if sol.iterations < 0 else sol.iterations,
         precision=_ratio(tp, int(acc.sum())), recall=_ratio(tp, int(real.sum())), accepted=int(acc.sum()),
         outliers_accepted=int((acc & is_outlier_lc).sum()), inliers_rejected=int((~acc & real).sum()))
@@ -79,7 +90,7 @@ def compare(graph, methods=DEFAULT_METHODS, truth: dict | None = None, specs=(),
     }
     for m in methods:
         sol = solve(g, m)  # seconds include building the GTSAM graph and the initial estimate
-        res = dataclasses.asdict(evaluate(sol, reference, is_outlier_lc, m.label))
+        res = dataclasses.asdict(evaluate(sol, reference, is_outlier_lc, m.label, method_constant(m)))
         report["kernels"].append(res)
         if on_result:
             on_result(res)
@@ -99,11 +110,11 @@ def table(report: dict) -> str:
             f"+{report['outliers']['count']} outliers (seed {report['outliers']['seed']}); "
             f"ATE against the {report['ground_truth']}\n"
             f"outlier-free L2: ATE {free['ate_m']:.4f} m in {free['seconds']:.3f} s\n")
-    rows = [f"{'kernel':<18} {'ATE m':>10} {'× free':>8} {'seconds':>9} {'iters':>6} {'precision':>9} "
+    rows = [f"{'kernel':<18} {'const':>6} {'ATE m':>10} {'× free':>8} {'seconds':>9} {'iters':>6} {'precision':>9} "
             f"{'recall':>7} {'out.acc':>7} {'in.rej':>7}"]
     for r in report["kernels"]:
         ratio = r["ate_m"] / free["ate_m"] if free["ate_m"] > 0 else float("nan")
-        rows.append(f"{r['kernel']:<18} {r['ate_m']:>10.4f} {ratio:>8.3f} {r['seconds']:>9.3f} "
+        rows.append(f"{r['kernel']:<18} {_fmt(r['constant'], '.4g'):>6} {r['ate_m']:>10.4f} {ratio:>8.3f} {r['seconds']:>9.3f} "
                     f"{_fmt(r['iterations'], 'd'):>6} {_fmt(r['precision'], '.3f'):>9} {_fmt(r['recall'], '.3f'):>7} "
                     f"{r['outliers_accepted']:>7d} {r['inliers_rejected']:>7d}")
     return head + "\n".join(rows)

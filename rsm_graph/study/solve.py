@@ -164,8 +164,7 @@ class ScreenConfig:
     support_radius: int = 10        # LCs whose endpoints both lie within this many poses support each other
     min_support_fraction: float = 0.2  # below this, the robust stage sees every loop closure
     loose_gate: float = 44.6        # χ²(3) at 1 − 1e-9: drops only the wildly inconsistent edges
-    false_rejections: float = 0.01  # expected inliers wrongly rejected per graph: the final gate is the
-                                    # χ²(3) quantile at 1 − this / (number of loop closures), × scale
+    fence_k: float = 3.0            # Tukey's far-out fence on residual norms: Q3 + k·IQR
     max_rounds: int = 6             # L2 re-gating rounds until the accepted set is stable
     leverage_band: float = 10.0     # excluded edges within this × the gate are re-tested inside the fit
     stage_iterations: int = 30      # LM iterations of the robust stage
@@ -343,20 +342,19 @@ def _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, cfg: Scree
     values, poses, it = _stage(bank, ids, anchor, values, subset, kernel, method.constant, stage)
     iterations += it
     r2 = whitened_residual2(graph, ids, poses, lc_index)
-    scale = residual_scale(r2[loose])
-    gate = _chi2_3dof_quantile(1.0 - cfg.false_rejections / max(len(lc_index), 1))
-    accepted = r2 <= gate * scale
+    gate = tukey_fence2(r2[loose], cfg.fence_k)
+    accepted = r2 <= gate
     tried = accepted.copy()
     for _ in range(cfg.max_rounds):
         subset = np.sort(np.concatenate([odo_index, lc_index[accepted]]))
         values, poses, it = _stage(bank, ids, anchor, values, subset, "none", None, lm)
         iterations += it
         r2 = whitened_residual2(graph, ids, poses, lc_index)
-        scale = residual_scale(r2[accepted])
+        gate = tukey_fence2(r2[accepted], cfg.fence_k)
         # An excluded edge is not fitted, so its residual is inflated relative to the included ones
         # (by up to 1/(1-h)² for leverage h): near misses are judged again *inside* the fit.
-        candidates = ~tried & (r2 <= cfg.leverage_band * gate * scale)
-        drop = accepted & (r2 > gate * scale)
+        candidates = ~tried & (r2 <= cfg.leverage_band * gate)
+        drop = accepted & (r2 > gate)
         if not candidates.any() and not drop.any():
             break
         tried |= candidates
@@ -380,6 +378,20 @@ def _chi2_3dof_quantile(p: float) -> float:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if chi2_3dof_cdf(mid) < p else (lo, mid)
     return 0.5 * (lo + hi)
+
+
+def tukey_fence2(r2: np.ndarray, k: float = 3.0) -> float:
+    """Squared Tukey far-out fence (Q3 + k·IQR) of the residual norms √r².
+
+    Distribution-free and indifferent to how far the stated information is off: M3500 states a
+    conservative information (its inliers have r² ≤ 0.2, not ≈ 3), CSAIL's scan-matching loop closures
+    have a heavier tail than χ²(3); for Gaussian inliers with the right information the fence is
+    r² ≈ 23, i.e. χ²(3) at 99.996 %. Quartiles ignore up to 25 % outliers.
+    """
+    if not len(r2):
+        return CHI2_3DOF_99
+    q1, q3 = np.quantile(np.sqrt(r2), [0.25, 0.75])
+    return float((q3 + k * (q3 - q1)) ** 2)
 
 
 def residual_scale(r2: np.ndarray) -> float:
