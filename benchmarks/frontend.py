@@ -81,16 +81,18 @@ def _bin(x, edges):
 
 def robustness_section(cases, kernels=KERNELS):
     print(f"\n## 2. Ray-cast pairs: {len(cases)} pairs, movers 0-40 %, initial error up to 30 deg / 1 m")
-    print("success = < 5 cm and < 1 deg; case bins by mover share and by initial error (share of 30 deg / 1 m)")
+    print("success = < 5 cm and < 1 deg; case bins by mover share and by initial error (share of 30 deg / 1 m);")
+    print("degen = share flagged degenerate (warehouse lanes); ok|!deg = success among the pairs not flagged")
     mover_edges, init_edges = [0, 0.1, 0.2, 0.3, 0.41], [0, 0.34, 0.67, 1.01]
     header = (f"{'kernel':<15}{'all':>7}" + "".join(f"{'room' if k == 0 else 'wareh.':>8}" for k in range(2))
               + "".join(f"{f'mv<{mover_edges[b + 1]:.1f}':>9}" for b in range(4))
-              + "".join(f"{f'err<{init_edges[b + 1]:.2f}':>10}" for b in range(3)) + f"{'ms':>8}")
+              + "".join(f"{f'err<{init_edges[b + 1]:.2f}':>10}" for b in range(3))
+              + f"{'degen':>7}{'ok|!deg':>8}{'ms':>8}")
     print(header)
     results = {}
     for kernel in kernels:
         cfg = MatchConfig(kernel=kernel)
-        ok, kind_i, mv_b, in_b, ms = [], [], [], [], []
+        ok, kind_i, mv_b, in_b, ms, deg = [], [], [], [], [], []
         for pair, guess, level in cases:
             r, dt = timed_match(pair.source, pair.target, guess, cfg)
             t, a = errors(pair.true_pose, r.pose_vector())
@@ -99,12 +101,14 @@ def robustness_section(cases, kernels=KERNELS):
             mv_b.append(_bin(pair.mover_fraction, mover_edges))
             in_b.append(_bin(level, init_edges))
             ms.append(1e3 * dt)
-        ok, kind_i, mv_b, in_b = map(np.asarray, (ok, kind_i, mv_b, in_b))
+            deg.append(r.degenerate)
+        ok, kind_i, mv_b, in_b, deg = map(np.asarray, (ok, kind_i, mv_b, in_b, deg))
         cells = [ok.mean()] + [ok[kind_i == k].mean() for k in range(2)]
         cells += [ok[mv_b == b].mean() if (mv_b == b).any() else np.nan for b in range(4)]
         cells += [ok[in_b == b].mean() if (in_b == b).any() else np.nan for b in range(3)]
         row = f"{kernel:<15}" + f"{100 * cells[0]:>6.1f}%" + "".join(f"{100 * c:>7.1f}%" for c in cells[1:3])
         row += "".join(f"{100 * c:>8.1f}%" for c in cells[3:7]) + "".join(f"{100 * c:>9.1f}%" for c in cells[7:])
+        row += f"{100 * deg.mean():>6.1f}%{100 * ok[~deg].mean():>7.1f}%"
         print(row + f"{median(ms):>8.2f}")
         results[kernel] = float(ok.mean())
     best = max(results, key=results.get)
@@ -173,48 +177,75 @@ def read_keyframes(log: Path, n: int):
     return out
 
 
-def real_section(quick: bool):
-    data = shared_data() / "radish-corrected"
-    logs = sorted(data.glob("*.log.gz"))
+def _real_pairs(frames, gap: int, cfg: MatchConfig, chain: list):
+    """Match every (i, i + gap) pair; gap 1 extends ``chain`` (our own odometry) as it goes."""
+    te, re_, ms, eta = [], [], [], []
+    for i in range(len(frames) - gap):
+        (tgt, pa), (src, pb) = frames[i], frames[i + gap]
+        if gap == 1:
+            guess = se2.between(chain[-2], chain[-1]) if len(chain) > 1 else np.zeros(3)
+        else:
+            guess = se2.between(chain[i], chain[i + gap])
+        if len(src) < 10 or len(tgt) < 10:
+            if gap == 1:
+                chain.append(se2.compose(chain[-1], guess))
+            continue
+        r, dt = timed_match(src, tgt, guess, cfg)
+        if gap == 1:
+            chain.append(se2.compose(chain[-1], r.pose_vector()))
+        t, a = errors(se2.between(pa, pb), r.pose_vector())
+        te.append(t)
+        re_.append(a)
+        ms.append(1e3 * dt)
+        eta.append(r.inlier_ratio)
+    return te, re_, ms, eta
+
+
+def _real_logs(quick: bool):
+    logs = sorted((shared_data() / "radish-corrected").glob("*.log.gz"))
     n = 40 if quick else 150
+    return [(log.name.replace("-corrected.log.gz", ""), read_keyframes(log, n)) for log in
+            logs[: 4 if quick else len(logs)]], n
+
+
+def real_section(quick: bool, kernels=()):
+    logs, n = _real_logs(quick)
     print(f"\n## 5. Real scans: radish-corrected keyframes (first {n} scans per log) against the corrected poses")
     print("gap 1: guess = our previous gap-1 estimate (constant velocity; identity at the start);")
     print("gap 5: guess = our own chained gap-1 matches. The reference poses are never used as guesses.")
     print(f"{'log':<20}{'gap':>4}{'pairs':>6}{'med trans (cm)':>15}{'med rot (deg)':>14}"
           f"{'<5cm&1deg':>10}{'med eta':>8}{'ms':>7}")
     summary = {1: ([], []), 5: ([], [])}
-    for log in logs[: 4 if quick else len(logs)]:
-        frames = read_keyframes(log, n)
+    for name, frames in logs:
         chain = [np.zeros(3)]
         for gap in (1, 5):
-            te, re_, ms, eta = [], [], [], []
-            for i in range(len(frames) - gap):
-                (tgt, pa), (src, pb) = frames[i], frames[i + gap]
-                if len(src) < 10 or len(tgt) < 10:
-                    if gap == 1:
-                        chain.append(chain[-1])
-                    continue
-                if gap == 1:
-                    guess = se2.between(chain[-2], chain[-1]) if len(chain) > 1 else np.zeros(3)
-                else:
-                    guess = se2.between(chain[i], chain[i + gap])
-                r, dt = timed_match(src, tgt, guess)
-                if gap == 1:
-                    chain.append(se2.compose(chain[-1], r.pose_vector()))
-                t, a = errors(se2.between(pa, pb), r.pose_vector())
-                te.append(t)
-                re_.append(a)
-                ms.append(1e3 * dt)
-                eta.append(r.inlier_ratio)
+            te, re_, ms, eta = _real_pairs(frames, gap, MatchConfig(), chain)
             summary[gap][0].extend(te)
             summary[gap][1].extend(re_)
             ok = np.mean([(t < 0.05 and a < np.deg2rad(1)) for t, a in zip(te, re_)]) if te else float("nan")
-            name = log.name.replace("-corrected.log.gz", "")
             print(f"{name:<20}{gap:>4}{len(te):>6}{100 * median(te):>15.2f}{np.rad2deg(median(re_)):>14.3f}"
                   f"{100 * ok:>9.1f}%{median(eta):>8.2f}{median(ms):>7.2f}")
     for gap, (te, re_) in summary.items():
         print(f"all logs, gap {gap}: median {100 * median(te):.2f} cm, {np.rad2deg(median(re_)):.3f} deg "
               f"over {len(te)} pairs")
+    if kernels:
+        print("\nper kernel, all logs (same protocol; mean of the per-log medians weighs every log alike):")
+        print(f"{'kernel':<15}{'gap':>4}{'med trans (cm)':>15}{'med rot (deg)':>14}{'mean of log medians (cm)':>26}"
+              f"{'<5cm&1deg':>10}")
+        for kernel in kernels:
+            for gap in (1, 5):
+                te_all, re_all, per_log = [], [], []
+                for _, frames in logs:
+                    chain = [np.zeros(3)]
+                    if gap == 5:
+                        _real_pairs(frames, 1, MatchConfig(kernel=kernel), chain)
+                    te, re_, _, _ = _real_pairs(frames, gap, MatchConfig(kernel=kernel), chain)
+                    te_all += te
+                    re_all += re_
+                    per_log.append(median(te))
+                ok = np.mean([(t < 0.05 and a < np.deg2rad(1)) for t, a in zip(te_all, re_all)])
+                print(f"{kernel:<15}{gap:>4}{100 * median(te_all):>15.2f}{np.rad2deg(median(re_all)):>14.3f}"
+                      f"{100 * np.mean(per_log):>26.2f}{100 * ok:>9.1f}%")
 
 
 # ------------------------------------------------------------------------------------ 6. speed
@@ -279,7 +310,7 @@ def main(argv=None) -> int:
     if "4" in ns.only:
         nees_section(30 if ns.quick else 200)
     if "5" in ns.only:
-        real_section(ns.quick)
+        real_section(ns.quick, ("huber", "cauchy", "em") if ns.quick else KERNELS)
     if "6" in ns.only:
         speed_section(cases[: 40 if ns.quick else 200])
     return 0

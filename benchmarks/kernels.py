@@ -168,6 +168,9 @@ def main() -> int:
     ap.add_argument("--skip-gnc", action="store_true", help="leave GNC out of the M3500 table (minutes each)")
     ap.add_argument("--no-curves", action="store_true")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--levels", help="comma-separated outlier counts for the curves")
+    ap.add_argument("--curve-kernels", help="comma-separated methods for the curves")
+    ap.add_argument("--no-table", action="store_true", help="skip the M3500 table")
     ap.add_argument("--out", default="kernels_results", help="folder for kernels.json and the plots")
     ap.add_argument("--pipeline-graph", help="graph.g2o of an `rsm-graph run` for part 3")
     args = ap.parse_args()
@@ -176,13 +179,17 @@ def main() -> int:
     import rsm_graph.study.solve  # noqa: F401  (imports outside the timings)
 
     methods = [m for m in ALL if not ((args.quick or args.skip_gnc) and m.startswith("gnc"))]
-    result = {"m3500": m3500_table(data, methods, 3 if args.quick else args.repeats)}
+    result = {} if args.no_table else {"m3500": m3500_table(data, methods, 3 if args.quick else args.repeats)}
     out = Path(args.out)
     from rsm_graph.atomic import write_text
 
     if not args.no_curves:
         levels = [0, 500, 2000] if args.quick else [0, 250, 500, 1000, 1500, 2000]
         kernels = QUICK_CURVE_KERNELS if args.quick else CURVE_KERNELS
+        if args.levels:
+            levels = [int(v) for v in args.levels.split(",")]
+        if args.curve_kernels:
+            kernels = args.curve_kernels.split(",")
         print("\nATE vs random outliers:")
         result["curves"] = ate_curves(data, levels, kernels)
         plot_curves(result["curves"], out / "ate_vs_outliers.png")

@@ -17,11 +17,10 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
-
-from benchmarks.common import REPO, shared_data  # noqa: E402
+from common import REPO, shared_data  # noqa: E402
 
 PUBLISHED = {  # log: (raw odometry m, deg), Kümmerle scan matching m, Cartographer (m, deg)
     "aces": ((0.549, 2.2), 0.173, (0.0375, 0.373)),
@@ -58,7 +57,8 @@ def main(argv=None) -> int:
     ap.add_argument("--logs", default="aces,fr079,mit-csail")
     ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma list of: {', '.join(VARIANTS)}")
     ap.add_argument("--beam-spacing", action="store_true",
-                    help="also run the full pipeline with 1.0° beam spacing on 180-beam logs")
+                    help="also run the full pipeline with the beam spacing the log stores, on logs whose "
+                         "per-log config overrides it (the evidence for configs/aces.yaml)")
     args = ap.parse_args(argv)
     from rsm_graph.io.relations import read_relations
     from rsm_graph.metrics import relation_error
@@ -67,7 +67,6 @@ def main(argv=None) -> int:
     data = shared_data() / "radish"
     logs = ["mit-csail"] if args.quick else args.logs.split(",")
     variants = ["full", "odometry-only"] if args.quick else args.variants.split(",")
-    rows = []
     header = (f"{'log':10s} {'variant':16s} {'trans m':>16s} {'rot deg':>14s} {'loops':>5s} {'wall s':>7s} "
               f"{'cpu s':>7s} {'x real':>6s}  vs bar")
     print(header)
@@ -82,8 +81,8 @@ def main(argv=None) -> int:
         print(f"{name:10s} {'raw odometry':16s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
               f"{e.rot_std_deg:5.3f} {'':>5s} {'':>7s} {'':>7s} {'':>6s}  published {po[0]} m / {po[1]}°")
         todo = [(v, VARIANTS[v]) for v in variants]
-        if args.beam_spacing:
-            todo.append(("full, 1.0° beams", {"sensor": {"beam_spacing_deg": 1.0}}))
+        if args.beam_spacing and base.sensor.beam_spacing_deg is not None:
+            todo.append(("full, stored beams", {"sensor": {"beam_spacing_deg": None}}))
         for label, overrides in todo:
             cfg = load_config(per_log if per_log.exists() else REPO / "configs" / "default.yaml", overrides)
             t0, c0 = time.perf_counter(), time.process_time()
@@ -98,7 +97,6 @@ def main(argv=None) -> int:
             print(f"{name:10s} {label:16s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
                   f"{e.rot_std_deg:5.3f} {res.report['loop_closures']['kept']:5d} {wall:7.1f} {cpu:7.1f} {dur / cpu:6.1f}  {vs}"
                   f"{'' if e.n_missing == 0 else f'  ({e.n_missing} relations missing)'}", flush=True)
-            rows.append((name, label, e, wall, dur))
     return 0
 
 

@@ -186,30 +186,27 @@ class _Tracker:
         rel_odom = None if odom is None or last.odom is None else se2.between(last.odom, odom)
         guesses = self._guesses(scan.stamp, odom, rel_odom)
         want_kf = is_keyframe(guesses[0], scan.stamp - last.stamp, self.cfg.keyframes)
-        match, decision = None, None
+        match, decision, rel = None, None, None
         if usable and (want_kf or self.cfg.nonkeyframes == "match" or rel_odom is None):
             match, decision = self._match_best(pts, guesses)
             if decision.action != "drop":
+                # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
+                # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
                 rel = se2.from_pose2(match.pose)
+                if rel_odom is not None:
+                    rel = fuse(rel, decision.covariance, rel_odom, odometry.covariance(rel_odom, self.cfg.odometry))
                 self.last_rel = rel
                 want_kf = is_keyframe(rel, scan.stamp - last.stamp, self.cfg.keyframes)
-        kept = decision is not None and decision.action != "drop"
         self.prev_odom = odom
-        self._remember(scan.stamp, len(self.kfs) - 1, se2.from_pose2(match.pose) if kept else None)
+        self._remember(scan.stamp, len(self.kfs) - 1, rel)
         self.stats.timings["matching"] += time.perf_counter() - t0
         if want_kf and usable:
             self.scan_kf.append(len(self.kfs))
             self.scan_rel.append(np.zeros(3))
-            self._new_keyframe(n, scan, pts, odom, match, decision, rel_odom)
+            self._new_keyframe(n, scan, pts, odom, match, decision, rel_odom, rel)
             self.stats.actions[decision.action if decision else "drop"] += 1
         else:
             self.scan_kf.append(len(self.kfs) - 1)
-            kept = decision is not None and decision.action != "drop"
-            rel = None
-            if kept:
-                rel = se2.from_pose2(match.pose)
-                if rel_odom is not None:
-                    rel = fuse(rel, decision.covariance, rel_odom, odometry.covariance(rel_odom, self.cfg.odometry))
             self.scan_rel.append(rel)
             if decision is not None:
                 self.stats.nonkeyframe_actions[decision.action] += 1
@@ -269,14 +266,14 @@ class _Tracker:
                                   match.degenerate, match.weak_direction, match.converged, self.cfg.edge_policy)
 
     # -- keyframes --------------------------------------------------------------------------------
-    def _new_keyframe(self, n, scan, pts, odom, match, decision, rel_odom=None) -> None:
+    def _new_keyframe(self, n, scan, pts, odom, match, decision, rel_odom=None, rel=None) -> None:
         k = len(self.kfs)
         if k == 0:
             pose = odom if odom is not None else np.zeros(3)
             self.travelled.append(0.0)
         else:
-            kept = decision is not None and decision.action != "drop"
-            rel = se2.from_pose2(match.pose) if kept else (rel_odom if rel_odom is not None else self.last_rel)
+            if rel is None:
+                rel = rel_odom if rel_odom is not None else self.last_rel
             pose = se2.compose(self.est[-1], rel)
             self.travelled.append(self.travelled[-1] + float(np.hypot(rel[0], rel[1])))
         self.kfs.append(_Keyframe(n, float(scan.stamp), odom, pts, scan))

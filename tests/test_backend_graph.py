@@ -12,8 +12,8 @@ from rsm_graph.backend.optimize import BackendConfig, BackendError, optimize
 COV = np.diag([0.01 ** 2, 0.01 ** 2, np.radians(0.5) ** 2])
 
 
-def _square_loop(n_side=5, step=1.0, rng=None, odom_noise=0.0):
-    """Ground truth poses around a square and noisy odometry between them."""
+def _square_loop(n_side=5, step=1.0):
+    """Ground-truth poses around a square (4 * n_side poses)."""
     truth = [np.zeros(3)]
     for k in range(4 * n_side):
         turn = np.pi / 2 if (k + 1) % n_side == 0 else 0.0

@@ -133,3 +133,49 @@ def test_entry_point_bad_config_is_one_line_without_traceback(short_log, tmp_pat
 def test_missing_log_is_a_clear_error(tmp_path, capsys):
     assert cli(["run", str(tmp_path / "nope.bag"), "--out", str(tmp_path / "o")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("optimizer", ["isam2", "gnc_tls"])
+def test_other_optimizers_run_the_pipeline(short_log, optimizer):
+    cfg = load_config(overrides={"output": {"map": False, "png": False}, "backend": {"optimizer": optimizer}})
+    res = run_pipeline(short_log, cfg, progress=False)
+    assert res.report["backend"]["optimizer"] == optimizer and res.report["backend"]["fallback"] is None
+    assert np.all(np.isfinite(res.poses)) and len(res.poses) == 150
+
+
+def test_indeterminant_system_falls_back_to_the_front_end_estimate(short_log, monkeypatch):
+    from rsm_graph.backend.optimize import BackendError
+
+    def fail(*a, **k):
+        raise BackendError("the pose graph is under-constrained (GTSAM: indeterminant linear system)")
+
+    cfg = load_config(overrides={"output": {"map": False, "png": False}})
+    monkeypatch.setattr("rsm_graph.pipeline.optimize", fail)
+    res = run_pipeline(short_log, cfg, progress=False)
+    assert "under-constrained" in res.report["backend"]["fallback"]
+    initial = np.array([res.graph.nodes[k] for k in sorted(res.graph.nodes)])
+    np.testing.assert_array_equal(res.keyframe_poses, initial)
+    strict = load_config(overrides={"output": {"map": False, "png": False}, "backend": {"fallback_to_initial": False}})
+    with pytest.raises(RsmError, match="under-constrained"):
+        run_pipeline(short_log, strict, progress=False)
+
+
+def test_corridor_log_uses_odometry_along_the_corridor(tmp_path):
+    """A featureless corridor: every match is degenerate; odometry must carry the motion along it."""
+    from rsm_graph.io.tum import read_tum
+    from rsm_graph.metrics import ate
+    from rsm_graph.sim.simulate import SimConfig, simulate
+    from rsm_graph.sim.world import load_world
+
+    log, paths = simulate(load_world("corridor"), SimConfig(duration=25.0, movers=False), seed=1,
+                          out_dir=tmp_path, name="c")
+    res = run_pipeline(paths["log"], load_config(overrides={"output": {"map": False, "png": False}}),
+                       progress=False)
+    edges = res.report["edges"]
+    assert edges["keyframe_matches"]["degenerate"] >= 0.9 * (res.report["keyframes"] - 1)
+    _, gt = read_tum(paths["gt"])
+    est = ate(res.poses, gt).rmse
+    odo = ate(log.odom, log.truth).rmse
+    # the matches pin the lateral position and heading, odometry the position along the corridor
+    assert est < 1.5 * odo + 0.05, (est, odo)
+    assert res.report["keyframes"] > 20  # the robot drove ~25 m: keyframes must follow the odometry

@@ -53,6 +53,8 @@ def test_json_world_round_trips(tmp_path):
     ({"name": "x", "circles": [[0, 0, -1]]}, "radius must be > 0"),
     ({"name": "x", "boxes": [[0, 0, 1, "a", 0]]}, "boxes[0]"),
     ({"name": "x"}, "no geometry"),
+    ({"name": "x", "segments": [[5, -1, 5, 1]], "route": [[0, 0], [10, 0]]}, "route: the leg from waypoint 0"),
+    ({"name": "x", "circles": [[5, 0.1, 0.3]], "route": [[0, 0], [10, 0]]}, "passes through the circle"),
 ])
 def test_bad_world_names_the_key(data, needle):
     with pytest.raises(InputError) as exc:
@@ -77,3 +79,16 @@ def test_simulate_command_bad_world_is_one_line(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "segments[0]" in lines[0] and str(p) in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("name", ["office", "warehouse", "corridor"])
+def test_the_route_keeps_clear_of_walls_and_furniture(name):
+    from rsm_graph.sim.motion import MotionConfig, follow_waypoints
+    from rsm_graph.sim.movers import clear_of
+
+    w = load_world(name)
+    poses = follow_waypoints(w.route, MotionConfig())[::10]
+    # a 0.3 m robot radius: never closer than that to static geometry
+    for p in poses:
+        seg_ok, cir_ok = clear_of(p[:2], w.segments, w.circles, 0.3)
+        assert seg_ok.all() and cir_ok.all(), f"{name}: the robot at {p[:2]} touches static geometry"

@@ -106,7 +106,7 @@ def test_kernel_weights_follow_gtsam_definitions():
 
 @pytest.mark.parametrize("text, expect", [
     ("none", dict(kernel="none")), ("l2", dict(kernel="none")), ("dcs:2.5", dict(kernel="dcs", constant=2.5)),
-    ("gm", dict(kernel="geman_mcclure")), ("gnc-tls", dict(gnc="TLS")), ("gnc-gm", dict(gnc="GM")),
+    ("gm", dict(kernel="geman_mcclure")), ("gnc-tls", dict(gnc="TLS")), ("gnc-gm", dict(gnc="GM")), ("screened-gnc-tls", dict(gnc="TLS", screened=True)),
     ("screened", dict(screened=True, kernel="geman_mcclure")), ("screened-dcs", dict(screened=True, kernel="dcs")),
 ])
 def test_parse_method(text, expect):
@@ -123,6 +123,34 @@ def test_parse_method_errors(text, needle):
         solve.parse_method(text)
 
 
-def test_chi2_quantile():
-    assert solve._chi2_3dof_quantile(0.99) == pytest.approx(solve.CHI2_3DOF_99, rel=1e-10)
-    assert solve._chi2_3dof_quantile(0.75) == pytest.approx(solve.CHI2_3DOF_Q75, rel=1e-10)
+def test_chi2_constants():
+    from scipy.stats import chi2
+
+    assert chi2.ppf(0.99, 3) == pytest.approx(solve.CHI2_3DOF_99, rel=1e-12)
+    assert chi2.ppf(0.999, 3) == pytest.approx(solve.CHI2_3DOF_999, rel=1e-12)
+    assert chi2.ppf(0.5, 3) == pytest.approx(solve.CHI2_3DOF_MEDIAN, rel=1e-12)
+
+
+def test_adjoint_matches_gtsam_and_its_definition():
+    import gtsam
+
+    T = np.array([[1.5, -2.0, 0.7], [0.0, 3.0, -2.9]])
+    A = solve._adjoint(T)
+    xi = np.array([0.1, -0.2, 0.05])
+    for k, t in enumerate(T):
+        np.testing.assert_allclose(A[k], se2.to_pose2(t).AdjointMap(), atol=1e-12)
+        # Exp(Ad(T) ξ) = T Exp(ξ) T⁻¹
+        lhs = se2.exp(A[k] @ xi)
+        rhs = se2.compose(se2.compose(t, se2.exp(xi)), se2.inverse(t))
+        np.testing.assert_allclose(lhs, rhs, atol=1e-12)
+
+
+def test_robust_fence_is_scale_free_and_ignores_outliers():
+    rng = np.random.default_rng(0)
+    r2 = rng.chisquare(3, 5000)
+    f = solve.robust_fence2(r2)
+    assert 20 < f < 30  # ≈ χ²(3) at 99.998 % for correctly weighted Gaussian inliers
+    assert solve.robust_fence2(r2 * 0.01) == pytest.approx(0.01 * f)
+    outl = rng.uniform(1e3, 1e5, 2000)  # 29 % outliers: the fence widens but still separates
+    fc = solve.robust_fence2(np.concatenate([r2, outl]))
+    assert (r2 > fc).sum() == 0 and (outl <= fc).sum() == 0

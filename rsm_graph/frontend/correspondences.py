@@ -78,7 +78,10 @@ def fit_normals(points: np.ndarray, tree: cKDTree, k: int, radius: float, max_cu
 
 
 def prepare_target(points, config=None) -> Target:
-    """Build the k-d tree and line normals of a target point set once (reuse it for many sources)."""
+    """Build the k-d tree and line normals of a target point set once (reuse it for many sources).
+
+    The normals follow ``config``'s normal_* settings: prepare with the config you will match with.
+    """
     from .config import MatchConfig
 
     cfg = config or MatchConfig()

@@ -238,19 +238,22 @@ def _trusted(local: MatchResult, guess, cfg: MatchConfig) -> bool:
     return bool(np.hypot(d[0], d[1]) <= cfg.auto_max_correction[0] and abs(d[2]) <= cfg.auto_max_correction[1])
 
 
-def _inliers_at(result: MatchResult, tau: float) -> float:
-    return float(np.mean(result.residuals <= tau))
+def _inliers_at(result: MatchResult, tau: float, keep) -> float:
+    res = result.residuals if keep is None else result.residuals[keep]
+    return float(np.mean(res <= tau))
 
 
-def _best(results: list[MatchResult], cfg: MatchConfig) -> MatchResult:
+def _best(results: list[MatchResult], cfg: MatchConfig, keep=None) -> MatchResult:
     """The solution with the most inliers, all counted at one common threshold: a wrong alignment has
-    a larger sigma and would otherwise buy itself inliers with a looser threshold. The first result
-    (the local solution, nearest the caller's guess) wins near-ties."""
+    a larger sigma and would otherwise buy itself inliers with a looser threshold. Inliers are counted
+    on the source thinned to even spacing (``keep``), so they measure how much of the observed surface
+    a pose explains, not how many beams: a nearby cart hit by many beams must not outvote the walls.
+    The first result (the local solution, nearest the caller's guess) wins near-ties."""
     ok = [r for r in results if r.residuals is not None]
     if not ok:
         return results[0]
     tau = min(cfg.inlier_distance, cfg.inlier_sigmas * min(r.sigma for r in ok))
-    scores = [_inliers_at(r, tau) for r in ok]
+    scores = [_inliers_at(r, tau, keep) for r in ok]
     best = int(np.argmax(scores))
     return ok[0] if scores[0] >= scores[best] - 0.02 else ok[best]
 
@@ -278,7 +281,7 @@ def match_scans(source, target, initial_guess=None, config: MatchConfig | None =
         return candidates[0]
     for start in _search(src, tgt, guess, cfg)[:_N_CANDIDATES]:
         candidates.append(refine(src, tgt, start, cfg, prior, searched=True, keep=keep))
-    return _best(candidates, cfg)
+    return _best(candidates, cfg, keep)
 
 
 def _search(src, tgt: Target, guess, cfg: MatchConfig) -> tuple:

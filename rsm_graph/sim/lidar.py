@@ -44,16 +44,16 @@ class LidarConfig:
         return self.fov_deg / (self.beams - 1)
 
 
-def measure(cfg: LidarConfig, laser_pose, segments: np.ndarray, circles: np.ndarray,
+def measure(cfg: LidarConfig, pose, segments: np.ndarray, circles: np.ndarray,
             moving_segments: np.ndarray, moving_circles: np.ndarray, rng: np.random.Generator):
-    """One scan from ``laser_pose`` (world_T_laser).
+    """One scan from ``pose`` (world_T_laser).
 
     ``moving_segments`` / ``moving_circles`` are boolean masks over ``segments`` / ``circles`` marking
     the shapes of moving bodies. Returns ``(ranges (B,), on_mover (B,) bool)``: the reported ranges
     (rounded to the millimetre, as logs store them) and which returns came from a moving body.
     """
-    angles = cfg.angles() + laser_pose[2]
-    true_r, hit = raycast(laser_pose[:2], angles, segments, circles, cfg.range_max)
+    angles = cfg.angles() + pose[2]
+    true_r, hit = raycast(pose[:2], angles, segments, circles, cfg.range_max)
     # the ray caster indexes segments first, then circles
     moving = np.concatenate([np.asarray(moving_segments, bool), np.asarray(moving_circles, bool)])
     on_mover = np.zeros(len(angles), bool)
@@ -68,4 +68,5 @@ def measure(cfg: LidarConfig, laser_pose, segments: np.ndarray, circles: np.ndar
 
 
 def laser_pose(base_pose, cfg: LidarConfig) -> np.ndarray:
+    """world_T_laser = world_T_base ∘ base_T_laser, for one pose (3,) or a stack (N, 3)."""
     return se2.compose(base_pose, cfg.offset_pose())

@@ -93,6 +93,41 @@ def _rows(value, width: int, key: str, path: str, names: str) -> np.ndarray:
     return out
 
 
+def _legs_cross_segments(legs: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """(L, S) bool: route leg l properly intersects wall segment s (touching end points do not count)."""
+    p, r = legs[:, None, :2], (legs[:, 2:] - legs[:, :2])[:, None, :]
+    q, s = segments[None, :, :2], (segments[:, 2:] - segments[:, :2])[None, :, :]
+    denom = r[..., 0] * s[..., 1] - r[..., 1] * s[..., 0]
+    qp = q - p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qp[..., 0] * s[..., 1] - qp[..., 1] * s[..., 0]) / denom
+        u = (qp[..., 0] * r[..., 1] - qp[..., 1] * r[..., 0]) / denom
+    eps = 1e-9
+    return (np.abs(denom) > 1e-12) & (t > eps) & (t < 1 - eps) & (u > eps) & (u < 1 - eps)
+
+
+def _check_route(route: np.ndarray, segments: np.ndarray, circles: np.ndarray, path: str) -> None:
+    """A route that drives through a wall or a pillar would put the laser inside the geometry."""
+    if len(route) < 2:
+        return
+    legs = np.hstack([route[:-1], route[1:]])
+    if len(segments):
+        cross = _legs_cross_segments(legs, segments)
+        if cross.any():
+            leg, seg = map(int, np.argwhere(cross)[0])
+            raise InputError(path, f"route: the leg from waypoint {leg} {route[leg].tolist()} to {leg + 1} "
+                                   f"{route[leg + 1].tolist()} crosses wall segment {segments[seg].round(3).tolist()}")
+    for i, (x0, y0, x1, y1) in enumerate(legs):
+        d = np.array([x1 - x0, y1 - y0])
+        u = np.clip(((circles[:, :2] - [x0, y0]) @ d) / max(d @ d, 1e-12), 0.0, 1.0)
+        closest = np.array([x0, y0]) + u[:, None] * d
+        inside = np.hypot(*(closest - circles[:, :2]).T) < circles[:, 2]
+        if inside.any():
+            c = circles[np.argmax(inside)]
+            raise InputError(path, f"route: the leg from waypoint {i} to {i + 1} passes through the circle "
+                                   f"{c.round(3).tolist()}")
+
+
 def world_from_dict(data: Mapping[str, Any], path: str = "<world>") -> World:
     """Validate a world mapping (see the module docstring) and build the :class:`World`."""
     if not isinstance(data, Mapping):
@@ -122,6 +157,7 @@ def world_from_dict(data: Mapping[str, Any], path: str = "<world>") -> World:
     if len(segments) == 0 and len(circles) == 0:
         raise InputError(path, "the world has no geometry (segments, polylines, boxes or circles)")
     route = _rows(data.get("route"), 2, "route", path, "x, y")
+    _check_route(route, segments, circles, path)
     movers = data.get("movers") or []
     if not isinstance(movers, list) or not all(isinstance(m, Mapping) for m in movers):
         raise InputError(path, "movers: expected a list of mappings")

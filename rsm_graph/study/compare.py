@@ -113,8 +113,8 @@ def table(report: dict) -> str:
     rows = [f"{'kernel':<18} {'const':>6} {'ATE m':>10} {'× free':>8} {'seconds':>9} {'iters':>6} {'precision':>9} "
             f"{'recall':>7} {'out.acc':>7} {'in.rej':>7}"]
     for r in report["kernels"]:
-        ratio = r["ate_m"] / free["ate_m"] if free["ate_m"] > 0 else float("nan")
-        rows.append(f"{r['kernel']:<18} {_fmt(r['constant'], '.4g'):>6} {r['ate_m']:>10.4f} {ratio:>8.3f} {r['seconds']:>9.3f} "
+        ratio = r["ate_m"] / free["ate_m"] if free["ate_m"] > 1e-9 else None
+        rows.append(f"{r['kernel']:<18} {_fmt(r['constant'], '.4g'):>6} {r['ate_m']:>10.4f} {_fmt(ratio, '.3f'):>8} {r['seconds']:>9.3f} "
                     f"{_fmt(r['iterations'], 'd'):>6} {_fmt(r['precision'], '.3f'):>9} {_fmt(r['recall'], '.3f'):>7} "
                     f"{r['outliers_accepted']:>7d} {r['inliers_rejected']:>7d}")
     return head + "\n".join(rows)

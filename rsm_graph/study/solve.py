@@ -7,7 +7,6 @@ The first pose is anchored by a prior at its initial value.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -17,9 +16,9 @@ from scipy.spatial import cKDTree  # imported here so that its one-off import co
 from .. import se2
 from ..backend import noise
 
-# χ²(3) quantile at 99 %: the acceptance gate on squared whitened loop-closure residuals
+# χ²(3) quantiles (scipy.stats.chi2.ppf(p, 3); pinned by a test): 99 % is the GNC inlier threshold
 CHI2_3DOF_99 = 11.344866730144373
-CHI2_3DOF_Q75 = 4.108344935632316
+CHI2_3DOF_MEDIAN = 2.3659738843753377
 CHI2_3DOF_999 = 16.26623619623813
 
 
@@ -134,7 +133,8 @@ class Method:
 
 
 def parse_method(text: str) -> Method:
-    """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``, …"""
+    """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``,
+    ``screened-gnc-tls`` (GNC-TLS as the first robust stage), …"""
     name, _, const = text.strip().lower().partition(":")
     constant = None
     if const:
@@ -149,10 +149,10 @@ def parse_method(text: str) -> Method:
     if screened and not base:
         base = "geman_mcclure"
     base = ALIASES.get(base, base)
-    if screened and base in GNC_LOSSES:
-        raise ValueError(f"method {text!r}: the screened method's robust stage takes an M-estimator kernel")
     if base in GNC_LOSSES:
-        return Method(text.strip(), gnc=GNC_LOSSES[base], constant=constant, screened=screened)
+        # screened-gnc-*: GNC is the first robust stage, Geman-McClure the second
+        return Method(text.strip(), kernel="geman_mcclure" if screened else "none", gnc=GNC_LOSSES[base],
+                      constant=constant, screened=screened)
     if base not in noise.KERNELS:
         valid = ", ".join(sorted(set(noise.KERNELS) | set(ALIASES) | set(GNC_LOSSES)))
         raise ValueError(f"unknown method {text!r}; valid: {valid}, and screened[-KERNEL] (our method)")
@@ -162,9 +162,8 @@ def parse_method(text: str) -> Method:
 @dataclass(frozen=True)
 class ScreenConfig:
     support_radius: int = 10        # LCs whose endpoints both lie within this many poses support each other
-    min_support_fraction: float = 0.2  # below this, the robust stage sees every loop closure
     loose_gate: float = 44.6        # χ²(3) at 1 − 1e-9: drops only the wildly inconsistent edges
-    fence_k: float = 3.0            # Tukey's far-out fence on residual norms: Q3 + k·IQR
+    fence_k: float = 5.0            # outlier fence on residual norms: median + k·1.4826·MAD
     max_rounds: int = 6             # L2 re-gating rounds until the accepted set is stable
     leverage_band: float = 10.0     # excluded edges within this × the gate are re-tested inside the fit
     stage_iterations: int = 30      # LM iterations of the robust stage
@@ -321,28 +320,36 @@ def _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, cfg: Scree
     """
     graph = bank.graph
     sup = supported(graph, lc_index, cfg.support_radius, (ids, p0))
-    if not len(sup) or sup.mean() < cfg.min_support_fraction:
+    if not sup.any():  # no runs at all (a few isolated loop closures): the robust stage sees them all
         sup = np.ones(len(lc_index), dtype=bool)
     kernel = method.kernel if method.kernel != "none" else "geman_mcclure"
+    constant = None if method.gnc else method.constant  # for GNC, the constant is its inlier threshold
     stage = lm_params(cfg.stage_iterations, cfg.stage_tol, cfg.stage_tol)
     anchor = p0[0]
     subset = np.sort(np.concatenate([odo_index, lc_index[sup]]))
     start = values
-    values, poses, iterations = _stage(bank, ids, anchor, start, subset, kernel, method.constant, stage)
+    if method.gnc:
+        # GNC on the screened graph: sparse and with few outliers left, it is fast and reliable
+        fg, lc_factors = bank.factor_graph(ids[0], anchor, subset=subset)
+        known = np.setdiff1d(np.arange(fg.size()), lc_factors)
+        values, _ = _gnc(fg, start, method.gnc, known, method.constant, lm)
+        poses, iterations = values_to_array(values), 0
+    else:
+        values, poses, iterations = _stage(bank, ids, anchor, start, subset, kernel, constant, stage)
     r2 = whitened_residual2(graph, ids, poses, lc_index[sup])
-    if np.mean(r2 <= CHI2_3DOF_999) < 0.5:
+    if not method.gnc and len(r2) and np.mean(r2 <= CHI2_3DOF_999) < 0.5:
         # The kernel stayed in the dead-reckoning basin (large drift: every loop closure looks like an
         # outlier from there). Restart it from least squares on the supported loop closures.
         values, _, it = _stage(bank, ids, anchor, start, subset, "none", None, stage)
-        values, poses, it2 = _stage(bank, ids, anchor, values, subset, kernel, method.constant, stage)
+        values, poses, it2 = _stage(bank, ids, anchor, values, subset, kernel, constant, stage)
         iterations += it + it2
     r2 = whitened_residual2(graph, ids, poses, lc_index)
     loose = r2 <= cfg.loose_gate * max(1.0, residual_scale(r2[sup]))
     subset = np.sort(np.concatenate([odo_index, lc_index[loose]]))
-    values, poses, it = _stage(bank, ids, anchor, values, subset, kernel, method.constant, stage)
+    values, poses, it = _stage(bank, ids, anchor, values, subset, kernel, constant, stage)
     iterations += it
     r2 = whitened_residual2(graph, ids, poses, lc_index)
-    gate = tukey_fence2(r2[loose], cfg.fence_k)
+    gate = robust_fence2(r2[loose], cfg.fence_k)
     accepted = r2 <= gate
     tried = accepted.copy()
     for _ in range(cfg.max_rounds):
@@ -350,7 +357,7 @@ def _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, cfg: Scree
         values, poses, it = _stage(bank, ids, anchor, values, subset, "none", None, lm)
         iterations += it
         r2 = whitened_residual2(graph, ids, poses, lc_index)
-        gate = tukey_fence2(r2[accepted], cfg.fence_k)
+        gate = robust_fence2(r2[accepted], cfg.fence_k)
         # An excluded edge is not fitted, so its residual is inflated relative to the included ones
         # (by up to 1/(1-h)² for leverage h): near misses are judged again *inside* the fit.
         candidates = ~tried & (r2 <= cfg.leverage_band * gate)
@@ -362,45 +369,23 @@ def _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, cfg: Scree
     return poses, iterations, accepted
 
 
-def chi2_3dof_cdf(x: float) -> float:
-    """CDF of χ² with 3 degrees of freedom: erf(√(x/2)) − √(2x/π) e^(−x/2)."""
-    if x <= 0:
-        return 0.0
-    return math.erf(math.sqrt(x / 2)) - math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
-
-
-def _chi2_3dof_quantile(p: float) -> float:
-    """Inverse of :func:`chi2_3dof_cdf` by bisection (scipy.stats costs a second to import)."""
-    lo, hi = 0.0, 1.0
-    while chi2_3dof_cdf(hi) < p:
-        hi *= 2
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if chi2_3dof_cdf(mid) < p else (lo, mid)
-    return 0.5 * (lo + hi)
-
-
-def tukey_fence2(r2: np.ndarray, k: float = 3.0) -> float:
-    """Squared Tukey far-out fence (Q3 + k·IQR) of the residual norms √r².
+def robust_fence2(r2: np.ndarray, k: float = 5.0) -> float:
+    """Squared outlier fence median + k·1.4826·MAD of the residual norms √r² (breakdown point 50 %).
 
     Distribution-free and indifferent to how far the stated information is off: M3500 states a
     conservative information (its inliers have r² ≤ 0.2, not ≈ 3), CSAIL's scan-matching loop closures
-    have a heavier tail than χ²(3); for Gaussian inliers with the right information the fence is
-    r² ≈ 23, i.e. χ²(3) at 99.996 %. Quartiles ignore up to 25 % outliers.
+    have a heavier tail than χ²(3). For Gaussian inliers with the right information the fence is
+    r² ≈ 24.5, i.e. χ²(3) at 99.998 %.
     """
     if not len(r2):
         return CHI2_3DOF_99
-    q1, q3 = np.quantile(np.sqrt(r2), [0.25, 0.75])
-    return float((q3 + k * (q3 - q1)) ** 2)
+    r = np.sqrt(r2)
+    med = np.median(r)
+    return float((med + k * 1.4826 * np.median(np.abs(r - med))) ** 2)
 
 
 def residual_scale(r2: np.ndarray) -> float:
-    """Robust estimate of how far the stated information is off: upper quartile of r² / that of χ²(3).
-
-    Benchmark graphs often state a conservative information (M3500's inliers have r² ≈ 0.03 instead of
-    ≈ 3), which makes a fixed χ² gate far too loose. The upper quartile ignores up to 25 % outliers and,
-    unlike the median, is not fooled by runs of nearly exact loop closures (Vertigo's ring).
-    """
+    """How far the stated information is off: median r² / median of χ²(3) (breakdown point 50 %)."""
     if not len(r2):
         return 1.0
-    return float(np.quantile(r2, 0.75) / CHI2_3DOF_Q75)
+    return float(np.median(r2) / CHI2_3DOF_MEDIAN)
