@@ -52,9 +52,10 @@ loop_closure:
   reoptimize_deg: 2.0
 backend:
   optimizer: lm
-  kernel: cauchy
+  kernel: geman_mcclure
   kernel_constant: null
   robust_edges: [match, odometry, loop]
+  graduated: true
   max_iterations: 100
   relative_error_tol: 1.0e-06
   fallback_to_initial: true

@@ -315,7 +315,10 @@ class _Tracker:
         lc = self.cfg.loop_closure
         poses = np.array(self.est)
         travelled = np.array(self.travelled)
-        cands = loop_closure.candidates(i, poses, travelled, lc, spacing=max(1, lc.submap_keyframes))
+        anchor = travelled[self.last_loop_kf] if self.last_loop_kf >= 0 else 0.0
+        radius, window = loop_closure.search_extent(travelled[i] - anchor, lc)
+        cands = loop_closure.candidates(i, poses, travelled, lc, spacing=max(1, lc.submap_keyframes),
+                                        radius=radius)
         if not cands:
             return
         source = self._submap(range(max(0, i - self.cfg.submap.keyframes + 1), i + 1), i)
@@ -332,8 +335,10 @@ class _Tracker:
                 continue
             predicted = se2.between(poses[j], poses[i])
             self.stats.loops_tried += 1
-            match = self._match(source, prepare_target(target_pts, self.loop_matcher), predicted,
-                                config=self.loop_matcher, initial_search="auto" if tracking else "always")
+            matcher = self.loop_matcher if window <= lc.search_window_xy else \
+                dataclasses.replace(self.loop_matcher, search_window_xy=window)
+            match = self._match(source, prepare_target(target_pts, matcher), predicted,
+                                config=matcher, initial_search="auto" if tracking else "always")
             verdict = loop_closure.verify(match, predicted, travelled[i] - travelled[j], lc,
                                           self.cfg.edge_policy.degenerate_sigma if self.cfg.edge_policy.enabled
                                           else None)

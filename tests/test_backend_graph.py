@@ -89,9 +89,10 @@ def test_optimizers_close_the_loop(optimizer):
 
 
 def test_robust_kernel_and_gnc_reject_a_wrong_loop_closure_that_breaks_l2():
+    # the graph starts consistent with the inliers, so the outlier is ~300 sigmas off from the start
     g, truth = _loop_graph(outlier=True)
     l2 = np.abs(optimize(g, BackendConfig(kernel="none")).poses - truth)[:, :2].max()
-    robust = np.abs(optimize(g, BackendConfig(kernel="cauchy")).poses - truth)[:, :2].max()
+    robust = np.abs(optimize(g, BackendConfig()).poses - truth)[:, :2].max()  # default: graduated GM
     gnc = optimize(g, BackendConfig(optimizer="gnc_tls"))
     assert l2 > 0.3
     assert robust < 0.1
@@ -165,3 +166,23 @@ def test_degenerate_match_lets_odometry_fill_the_weak_direction():
     p = optimize(g, BackendConfig(kernel="none")).poses[1]
     assert p[0] == pytest.approx(1.3, abs=0.01)  # x from odometry
     assert abs(p[1]) < 0.005  # y still from the (confident) match
+
+
+def test_graduated_kernel_closes_a_loop_that_starts_far_outside_the_kernel():
+    # strong heading drift: the loop edges start hundreds of sigmas off, where GM gives them ~no weight
+    truth = _square_loop(n_side=10)
+    g = PoseGraph()
+    est = truth[0]
+    g.add_node(0, est)
+    odo_cov = np.diag([0.05 ** 2, 0.05 ** 2, np.radians(3.0) ** 2])
+    for k in range(1, len(truth)):
+        meas = se2.between(truth[k - 1], truth[k])
+        est = se2.compose(est, meas + [0.0, 0.0, 0.05])
+        g.add_node(k, est)
+        g.add_edge(k - 1, k, meas + [0.0, 0.0, 0.01], odo_cov, "odometry")
+    for a, b in [(0, len(truth) - 1), (5, 35), (10, 30)]:
+        g.add_edge(a, b, se2.between(truth[a], truth[b]), COV, "loop")
+    cfg = dict(kernel="geman_mcclure", robust_edges=("loop",))
+    stalled = np.abs(optimize(g, BackendConfig(graduated=False, **cfg)).poses - truth)[:, :2].max()
+    closed = np.abs(optimize(g, BackendConfig(graduated=True, **cfg)).poses - truth)[:, :2].max()
+    assert closed < 0.3 < stalled, (closed, stalled)

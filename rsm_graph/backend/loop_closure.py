@@ -43,6 +43,11 @@ class LoopClosureConfig:
         positive=True, help="degrees of heading drift per metre of path assumed by the gate"))
     search_window_xy: float = field(default=1.5, metadata=dict(
         positive=True, help="metres: half-width of the correlative search around the predicted loop pose"))
+    max_search_radius: float = field(default=10.0, metadata=dict(
+        positive=True, help="metres: cap of the candidate radius, which grows by 3 drift sigmas with the path "
+                            "travelled since the last accepted loop closure"))
+    max_search_window_xy: float = field(default=4.0, metadata=dict(
+        positive=True, help="metres: cap of the correlative search half-width, which grows likewise"))
     search_window_theta: float = field(default=20.0, metadata=dict(
         positive=True, help="degrees: half-width of the correlative search in heading"))
     optimize_every: int = field(default=50, metadata=dict(
@@ -62,18 +67,29 @@ def gate_threshold(config: LoopClosureConfig) -> float:
     return _CHI2_3[config.gate_probability]
 
 
+def search_extent(unanchored: float, config: LoopClosureConfig) -> tuple[float, float]:
+    """(candidate radius, correlative window half-width) in metres after ``unanchored`` metres of path
+    since the last accepted loop closure: both grow by 3 σ of the assumed drift, up to their caps, so a
+    loop is still found when the estimate has drifted further than the base radius."""
+    extra = 3.0 * config.drift_per_m * max(unanchored, 0.0)
+    return (min(config.search_radius + extra, max(config.max_search_radius, config.search_radius)),
+            min(max(config.search_window_xy, extra), max(config.max_search_window_xy, config.search_window_xy)))
+
+
 def candidates(i: int, poses: np.ndarray, travelled: np.ndarray, config: LoopClosureConfig,
-               spacing: int = 1) -> list[int]:
+               spacing: int = 1, radius: float | None = None) -> list[int]:
     """Old keyframe indices to try for keyframe ``i`` (nearest first, at least ``spacing`` apart).
 
-    ``poses`` (K, 3) current estimates, ``travelled`` (K,) cumulative path length at each keyframe.
+    ``poses`` (K, 3) current estimates, ``travelled`` (K,) cumulative path length at each keyframe;
+    ``radius`` overrides ``config.search_radius`` (see :func:`search_extent`).
     """
+    radius = config.search_radius if radius is None else radius
     old = np.nonzero(travelled[: i + 1] <= travelled[i] - config.min_travel)[0]
     if len(old) == 0:
         return []
     d = np.hypot(*(poses[old, :2] - poses[i, :2]).T)
-    near = old[d <= config.search_radius]
-    order = near[np.argsort(d[d <= config.search_radius], kind="stable")]
+    near = old[d <= radius]
+    order = near[np.argsort(d[d <= radius], kind="stable")]
     chosen: list[int] = []
     for j in order:
         if all(abs(int(j) - c) >= spacing for c in chosen):

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import RsmError
 from .graph import PoseGraph, values_to_array
+from .noise import KERNEL_DEFAULTS
 
 OPTIMIZERS = ("lm", "isam2", "gnc_tls", "gnc_gm")
 
@@ -29,16 +30,17 @@ class BackendConfig:
         help="lm: batch Levenberg-Marquardt; isam2: incremental; gnc_tls / gnc_gm: graduated "
              "non-convexity with odometry and scan-match edges as known inliers"))
     kernel: Literal["none", "huber", "cauchy", "tukey", "geman_mcclure", "welsch", "dcs"] = field(
-        default="cauchy", metadata=dict(help="robust kernel on scan-match and loop-closure edges (lm, isam2)"))
+        default="geman_mcclure", metadata=dict(help="robust kernel on the robust_edges kinds (lm, isam2)"))
     kernel_constant: float | None = field(default=None, metadata=dict(
         help="kernel constant in whitened units (null: the kernel's 95%-efficiency default)"))
     robust_edges: tuple[Literal["match", "odometry", "loop"], ...] = field(
         default=("match", "odometry", "loop"), metadata=dict(
             help="edge kinds that get the kernel (wheel odometry has gross errors too: slip, frozen encoders)"))
-    l2_warm_start: bool = field(default=True, metadata=dict(
-        help="lm / isam2: first solve without the kernel, then with it from that solution. A loop closure "
-             "after long drift starts hundreds of sigmas away, where a robust kernel gives it ~zero weight "
-             "and LM stalls; the L2 pass moves the graph into the kernel's basin (as GNC does)"))
+    graduated: bool = field(default=True, metadata=dict(
+        help="lm / isam2: solve first with the kernel constant x100, then x10, then as configured, each from "
+             "the previous solution. A loop closure after long drift starts hundreds of sigmas away, where "
+             "the kernel gives it ~zero weight and LM stalls; a wide kernel first moves the graph into the "
+             "basin while still bounding the pull of a wrong edge (graduated non-convexity in 3 steps)"))
     max_iterations: int = field(default=100, metadata=dict(min=1, help="optimiser iteration limit"))
     relative_error_tol: float = field(default=1e-6, metadata=dict(
         positive=True, help="stop when the relative cost decrease is below this"))
@@ -75,9 +77,11 @@ def optimize(graph: PoseGraph, config: BackendConfig) -> OptimizeResult:
     initial_error = fg.error(values)
     weights = None
     try:
-        if config.l2_warm_start and not gnc and config.kernel != "none":
-            fg_l2, _, _ = graph.to_gtsam("none")
-            values = _lm(fg_l2, values, config)[0]
+        if config.graduated and not gnc and config.kernel != "none":
+            c = KERNEL_DEFAULTS[config.kernel] if config.kernel_constant is None else config.kernel_constant
+            for scale in (100.0, 10.0):
+                fg_wide, _, _ = graph.to_gtsam(config.kernel, c * scale, tuple(config.robust_edges))
+                values = _lm(fg_wide, values, config)[0]
         if config.optimizer == "lm":
             result, iterations = _lm(fg, values, config)
         elif config.optimizer == "isam2":

@@ -58,6 +58,7 @@ def specs_from_args(args):
 
 def main(args) -> int:
     import json
+    import sys
 
     from ..atomic import write_text
     from ..errors import RsmError
@@ -76,7 +77,9 @@ def main(args) -> int:
     graph = read_graph(args.graph)
     truth = read_ground_truth(args.ground_truth) if args.ground_truth else None
     try:
-        report = compare(graph, methods, truth=truth, specs=specs, seed=args.seed)
+        report = compare(graph, methods, truth=truth, specs=specs, seed=args.seed,
+                         on_result=lambda r: print(f"  done {r['kernel']}: ATE {r['ate_m']:.4f} m in "
+                                                   f"{r['seconds']:.2f} s", file=sys.stderr, flush=True))
     except ValueError as exc:
         raise RsmError(f"{args.graph}: {exc}") from None
     report["graph"] = args.graph

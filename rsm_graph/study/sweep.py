@@ -192,7 +192,6 @@ def run_sweep(cfg: SweepConfig, out_dir: Path, scheduler: str | None = None, wor
     """Run every unfinished cell on Dask; returns {"cells", "skipped", "ok", "failed", "out"}."""
     from distributed import Client, LocalCluster, as_completed
 
-    out_dir.mkdir(parents=True, exist_ok=True)
     all_cells = cells(cfg, out_dir)
     previous = read_results(out_dir)
     done = {k: r for k, r in previous.items() if r.get("status") == "ok"}
