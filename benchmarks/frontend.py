@@ -253,8 +253,8 @@ def speed_section(cases):
     print(f"\n## 6. Speed on {len(cases)} pairs with a good guess (<= 10 cm / 2 deg): ours vs Open3D")
     try:
         import open3d as o3d
-    except ImportError:
-        print("open3d not installed (.venv/bin/pip install open3d): skipped")
+    except ImportError as exc:   # not installed, or its system libraries (libusb-1.0) are missing
+        print(f"open3d unavailable ({exc}; .venv/bin/pip install open3d, apt-get install libusb-1.0-0): skipped")
         return
     reg = o3d.pipelines.registration
     rng = np.random.default_rng(6)
@@ -298,6 +298,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a short run (fewer pairs, fewer logs)")
     ap.add_argument("--only", default="123456", help="sections to run, e.g. 25")
+    ap.add_argument("--real-kernels", action="store_true",
+                    help="section 5 also compares every kernel on the real logs (about 6x longer)")
     ns = ap.parse_args(argv)
     n_pairs = 60 if ns.quick else 510
     cases = make_cases(n_pairs) if set(ns.only) & {"2", "6"} else []
@@ -310,7 +312,7 @@ def main(argv=None) -> int:
     if "4" in ns.only:
         nees_section(30 if ns.quick else 200)
     if "5" in ns.only:
-        real_section(ns.quick, ("huber", "cauchy", "em") if ns.quick else KERNELS)
+        real_section(ns.quick, KERNELS if ns.real_kernels else ())
     if "6" in ns.only:
         speed_section(cases[: 40 if ns.quick else 200])
     return 0

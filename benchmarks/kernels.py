@@ -139,7 +139,8 @@ def plot_curves(curves: dict, path: Path) -> None:
         for k, ys in c["ate"].items():
             ax.plot(c["levels"][:len(ys)], ys, marker="o", ms=3, label=k, lw=2.2 if k.startswith("screened") else 1)
         ax.axhline(c["outlier_free_ate"], color="k", ls="--", lw=0.8)
-        ax.set_yscale("log")
+        ax.set_yscale("symlog", linthresh=1e-3)  # ATE against the outlier-free optimum can be exactly 0
+        ax.set_ylim(bottom=0)
         ax.set_title(f"{name} (vs {'GT' if c['ground_truth'] != 'outlier-free optimum' else 'outlier-free opt.'})")
         ax.set_xlabel("random outliers")
         ax.set_ylabel("ATE (m)")

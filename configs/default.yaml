@@ -46,6 +46,8 @@ loop_closure:
   drift_per_m: 0.05
   drift_deg_per_m: 0.5
   search_window_xy: 1.5
+  max_search_radius: 10.0
+  max_search_window_xy: 4.0
   search_window_theta: 20.0
   optimize_every: 50
   reoptimize_xy: 0.2

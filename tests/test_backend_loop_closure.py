@@ -111,3 +111,19 @@ def test_fuse_takes_the_weak_direction_from_odometry_and_ignores_gross_odometry_
     np.testing.assert_allclose(confident, match, atol=2e-3)
     # odometry that jumped (frozen encoders catching up) is far outside the gate: the match stands
     np.testing.assert_array_equal(fuse(match, corridor, [0.3, 0.0, 1.4], ocov), match)
+
+
+def test_search_extent_grows_with_unanchored_path_up_to_its_caps():
+    from rsm_graph.backend.loop_closure import search_extent
+
+    cfg = LoopClosureConfig(search_radius=4.0, search_window_xy=1.5, drift_per_m=0.05,
+                            max_search_radius=10.0, max_search_window_xy=4.0)
+    assert search_extent(0.0, cfg) == (4.0, 1.5)
+    r, w = search_extent(20.0, cfg)  # 3 sigma = 3 m
+    assert r == pytest.approx(7.0) and w == pytest.approx(3.0)
+    assert search_extent(1000.0, cfg) == (10.0, 4.0)
+    poses, travelled = _circle()
+    shifted = poses.copy()
+    shifted[99, :2] += [3.0, 0.0]  # the estimate drifted 3 m: out of the base radius, inside the grown one
+    assert candidates(99, shifted, travelled, LoopClosureConfig(search_radius=1.0, min_travel=10.0)) == []
+    assert candidates(99, shifted, travelled, LoopClosureConfig(search_radius=1.0, min_travel=10.0), radius=4.5)

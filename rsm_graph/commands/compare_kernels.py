@@ -20,7 +20,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ground-truth", metavar="GT", help="g2o/TORO graph (VERTEX lines), TUM file with "
                         "vertex ids as stamps, or 'x y theta' rows per vertex id")
     amount = parser.add_mutually_exclusive_group()
-    amount.add_argument("--outliers", type=int, metavar="N", help="number of wrong loop closures (default 0)")
+    amount.add_argument("--outliers", type=int, metavar="N", help="number of wrong loop closures (none if no amount is given)")
     amount.add_argument("--outlier-percent", type=float, metavar="P",
                         help="wrong loop closures as a percentage of the real ones")
     amount.add_argument("--mix", metavar="MODE:N,...", help="several protocols at once, e.g. "
