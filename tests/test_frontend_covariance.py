@@ -104,3 +104,13 @@ def test_raw_and_calibrated_covariances_share_their_shape():
     ratio = cal.covariance / raw.covariance
     assert np.all(ratio >= 1.0 - 1e-9)
     np.testing.assert_allclose(ratio, ratio[0, 0], rtol=1e-9)
+
+
+def test_noise_free_data_never_gives_a_zero_covariance():
+    line = np.c_[np.linspace(0, 10, 200), np.zeros(200)]
+    r = match_scans(line, line, (0.3, 0.0, 0.0))
+    assert r.degenerate and abs(r.weak_direction[0]) > 0.99
+    vals = np.linalg.eigvalsh(r.covariance)
+    assert vals.min() > 0 and np.isfinite(vals).all()
+    assert r.covariance[0, 0] > 1e3 * r.covariance[1, 1]   # the unobservable x stays loose
+    gtsam.noiseModel.Gaussian.Covariance(r.covariance)      # usable as a GTSAM noise model

@@ -76,11 +76,15 @@ def inflation_factor(jac, r, w, point, h_inv, sigma2: float, block: int) -> floa
     return max(f, 1.0) if np.isfinite(f) else 1.0
 
 
-def covariance(jac, r, w, point, length: float, mode: str, block: int):
-    """(covariance 3x3, sigma², inflation factor) at the solution."""
+def covariance(jac, r, w, point, length: float, mode: str, block: int, min_sigma: float = 0.0):
+    """(covariance 3x3, sigma², inflation factor) at the solution.
+
+    sigma is floored at ``min_sigma``: noise-free data would otherwise give a zero covariance, i.e.
+    infinite confidence, even along directions the scan does not observe at all.
+    """
     h = hessian(jac, w)
     h_inv = safe_inverse(h)
-    sigma2 = residual_variance(r, w)
+    sigma2 = max(residual_variance(r, w), min_sigma ** 2)
     cov = sigma2 * h_inv
     f = 1.0
     if mode == "calibrated":

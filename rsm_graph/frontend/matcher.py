@@ -213,7 +213,7 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
     length = float(np.sqrt(np.average(np.sum((moved[used] - centre) ** 2, axis=1),
                                       weights=ev.point_weights[used])))
     cov, sigma2, _ = covariance(ev.jac, ev.r, ev.w, ev.rows.point, length, cfg.covariance,
-                                cfg.covariance_block)
+                                cfg.covariance_block, cfg.min_sigma)
     cond, degenerate, weak = conditioning(hessian(ev.jac, ev.w), length, cfg.degeneracy_condition)
     if not (np.isfinite(pose).all() and np.isfinite(cov).all()):
         return _failed(pose, n, history, iterations, searched)
