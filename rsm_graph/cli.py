@@ -65,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("rsm-graph: interrupted; no partial outputs were left behind", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # `rsm-graph info LOG | head`: the reader went away; that is not an error of ours.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except (RsmError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         if debug:
             raise
