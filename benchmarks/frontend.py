@@ -258,12 +258,15 @@ def speed_section(cases):
         return
     reg = o3d.pipelines.registration
     rng = np.random.default_rng(6)
-    ours, o3d_ms, ours_ok, o3d_ok, ours_prep = [], [], [], [], []
+    # wall-clock and process CPU time: the machine may be shared, and CPU time (all threads of the
+    # process, so Open3D's OpenMP workers count too) is what load does not inflate
+    ours, o3d_ms, ours_ok, o3d_ok, ours_prep, ours_cpu, o3d_cpu = [], [], [], [], [], [], []
     for pair, _, _ in cases:
         guess = se2.compose(pair.true_pose, [*rng.uniform(-0.07, 0.07, 2), rng.uniform(-0.035, 0.035)])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = match_scans(pair.source, pair.target, guess)
         ours.append(1e3 * (time.perf_counter() - t0))
+        ours_cpu.append(1e3 * (time.process_time() - c0))
         t, a = errors(pair.true_pose, r.pose_vector())
         ours_ok.append(t < SUCCESS_T and a < SUCCESS_R)
         t0 = time.perf_counter()
@@ -271,7 +274,7 @@ def speed_section(cases):
         match_scans(pair.source, tgt, guess)
         ours_prep.append(1e3 * (time.perf_counter() - t0))
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.c_[pair.source, np.zeros(len(pair.source))]))
         tg = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.c_[pair.target, np.zeros(len(pair.target))]))
         tg.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(5))
@@ -285,13 +288,16 @@ def speed_section(cases):
         est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=0.1))
         res = reg.registration_icp(src, tg, 0.5, init, est, reg.ICPConvergenceCriteria(max_iteration=30))
         o3d_ms.append(1e3 * (time.perf_counter() - t0))
+        o3d_cpu.append(1e3 * (time.process_time() - c0))
         T = np.asarray(res.transformation)
         t, a = errors(pair.true_pose, [T[0, 3], T[1, 3], np.arctan2(T[1, 0], T[0, 0])])
         o3d_ok.append(t < SUCCESS_T and a < SUCCESS_R)
-    print(f"ours (target prepared per call): median {median(ours):.2f} ms, success {100 * np.mean(ours_ok):.1f} %")
-    print(f"Open3D registration_icp (p2plane + Tukey, normals per call): median {median(o3d_ms):.2f} ms, "
-          f"success {100 * np.mean(o3d_ok):.1f} %")
-    print(f"ratio Open3D / ours: {median(o3d_ms) / median(ours):.2f}x (>= 1 means ours is not slower)")
+    print(f"ours (target prepared per call): median {median(ours):.2f} ms wall, {median(ours_cpu):.2f} ms CPU, "
+          f"success {100 * np.mean(ours_ok):.1f} %")
+    print(f"Open3D registration_icp (p2plane + Tukey, normals per call): median {median(o3d_ms):.2f} ms wall, "
+          f"{median(o3d_cpu):.2f} ms CPU, success {100 * np.mean(o3d_ok):.1f} %")
+    print(f"ratio Open3D / ours: {median(o3d_ms) / median(ours):.2f}x wall, {median(o3d_cpu) / median(ours_cpu):.2f}x "
+          f"CPU (>= 1 means ours is not slower)")
 
 
 def main(argv=None) -> int:

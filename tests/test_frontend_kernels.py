@@ -18,6 +18,15 @@ def test_weight_is_numerical_psi_over_s(kernel):
 
 
 @pytest.mark.parametrize("kernel", ROBUST)
+def test_dpsi_is_numerical_derivative_of_psi(kernel):
+    c = kernels.DEFAULT_K[kernel]
+    s = np.r_[-7.3, -3.1, -1.2, -0.4, 0.3, 0.9, 1.5, 2.2, 4.0, 6.5]   # away from Huber/Tukey's kinks
+    h = 1e-6
+    num = (kernels.psi(kernel, s + h, c) - kernels.psi(kernel, s - h, c)) / (2 * h)
+    np.testing.assert_allclose(kernels.dpsi(kernel, s, c), num, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("kernel", ROBUST)
 def test_weight_at_zero_is_the_limit(kernel):
     c = kernels.DEFAULT_K[kernel]
     assert kernels.weight(kernel, 0.0, c) == pytest.approx(kernels.weight(kernel, 1e-8, c))

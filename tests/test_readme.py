@@ -182,6 +182,8 @@ def _replace(text: str, start: str, end: str, body: str) -> str:
 
 
 if __name__ == "__main__":
+    from rsm_graph.atomic import write_text
+
     text = _replace(_readme(), START, END, config_reference())
-    README.write_text(_replace(text, SIM_START, SIM_END, _sim_reference()), encoding="utf-8")
+    write_text(README, _replace(text, SIM_START, SIM_END, _sim_reference()))
     print(f"rewrote the config references in {README}", file=sys.stderr)

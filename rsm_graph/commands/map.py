@@ -1,6 +1,8 @@
 """`rsm-graph map`: occupancy grid (PGM + YAML for map_server) and a PNG from a log and any trajectory."""
 from __future__ import annotations
 
+import argparse
+
 from ._logargs import add_log_arguments, open_log, skipped_note
 
 HELP = "build an occupancy grid (map.pgm + map.yaml) and map.png from a log and a TUM trajectory"
@@ -19,7 +21,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--scan-step", type=int, default=1, help="use every k-th matched scan")
     parser.add_argument("--beam-step", type=int, default=1, help="use every k-th beam")
     parser.add_argument("--max-range", type=float, help="clip beams to this range (m)")
-    parser.add_argument("--title", help="PNG title (default: the log name)")
+    # SUPPRESS keeps the help formatter from adding "(default: None)" after the default stated in words
+    parser.add_argument("--title", default=argparse.SUPPRESS, help="PNG title (default: the log's file name)")
 
 
 def main(args) -> int:
@@ -55,7 +58,7 @@ def main(args) -> int:
     with atomic_directory(args.out) as tmp:
         write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
         plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={Path(args.trajectory).name: poses},
-                            title=args.title or Path(args.log).name)
+                            title=getattr(args, "title", None) or Path(args.log).name)
     h, w = grid.shape
     print(f"map {w}x{h} cells at {args.resolution:g} m from {len(used_scans)} of {total} scans "
           f"-> {args.out}/map.pgm, map.yaml, map.png")

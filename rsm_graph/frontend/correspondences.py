@@ -55,16 +55,20 @@ def fit_normals(points: np.ndarray, tree: cKDTree, k: int, radius: float, max_cu
     dist, idx = tree.query(points, k=k, distance_upper_bound=radius)
     if k == 1:
         dist, idx = dist[:, None], idx[:, None]
-    valid = np.isfinite(dist)
-    idx = np.where(valid, idx, 0)
-    nb = points[idx]                                   # (M, k, 2)
+    valid = dist <= radius
+    # a missing neighbour stands in as the point itself: centred on the query point it adds nothing to
+    # the sums below, so no (M, k, 2) masking is needed (half the time of a masked mean)
+    idx = np.where(valid, idx, np.arange(len(points))[:, None])
+    x, y = points[:, 0], points[:, 1]
+    dx = x[idx] - x[:, None]
+    dy = y[idx] - y[:, None]
     cnt = valid.sum(axis=1)
-    wv = valid[..., None].astype(float)
-    mean = (nb * wv).sum(axis=1) / np.maximum(cnt, 1)[:, None]
-    d = (nb - mean[:, None, :]) * wv
-    cxx = (d[..., 0] ** 2).sum(axis=1)
-    cyy = (d[..., 1] ** 2).sum(axis=1)
-    cxy = (d[..., 0] * d[..., 1]).sum(axis=1)
+    sx, sy = dx.sum(axis=1), dy.sum(axis=1)
+    inv = 1.0 / np.maximum(cnt, 1)
+    # scatter about the neighbourhood mean from sums about the query point (local, so no cancellation)
+    cxx = np.einsum("ij,ij->i", dx, dx) - sx * sx * inv
+    cyy = np.einsum("ij,ij->i", dy, dy) - sy * sy * inv
+    cxy = np.einsum("ij,ij->i", dx, dy) - sx * sy * inv
     # closed-form 2x2 eigen-decomposition: the principal (line) direction has angle phi
     phi = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
     normals = np.stack([-np.sin(phi), np.cos(phi)], axis=1)

@@ -60,8 +60,8 @@ def residual_variance(r: np.ndarray, w: np.ndarray, n_params: int = 3) -> float:
     return float(np.sum(w * r * r) / max(sw - n_params, 1.0))
 
 
-def inflation_factor(jac, r, w, point, h_inv, sigma2: float, block: int) -> float:
-    """Variance-inflation factor of the block sandwich over the raw estimate (≥ 1)."""
+def inflation_factor(jac, r, w, point, h_inv, sigma2: float, block: int, floor: float = 1.0) -> float:
+    """Variance-inflation factor of the block sandwich over the raw estimate (≥ ``floor``)."""
     if sigma2 <= 0:
         return 1.0
     g = jac * (w * r)[:, None]
@@ -69,26 +69,53 @@ def inflation_factor(jac, r, w, point, h_inv, sigma2: float, block: int) -> floa
     n_blocks = int(blocks.max()) + 1 if len(blocks) else 0
     if n_blocks < 4:
         return 1.0
-    gb = np.stack([np.bincount(blocks, weights=g[:, k], minlength=n_blocks) for k in range(3)], axis=1)
+    # one bincount over (block, component) pairs sums each block's gradient
+    flat = (3 * blocks[:, None] + np.arange(3)).ravel()
+    gb = np.bincount(flat, weights=g.ravel(), minlength=3 * n_blocks).reshape(n_blocks, 3)
     used = np.any(gb != 0.0, axis=1).sum()
     meat = gb.T @ gb * (used / max(used - 1, 1))
     f = float(np.trace(meat @ h_inv)) / (3.0 * sigma2)
-    return max(f, 1.0) if np.isfinite(f) else 1.0
+    return max(f, floor) if np.isfinite(f) else 1.0
 
 
-def covariance(jac, r, w, point, length: float, mode: str, block: int, min_sigma: float = 0.0):
+def bread_factor(w, dpsi_w, cap: float = 10.0) -> float:
+    """κ = Σ wᵢ / Σ ψ'ᵢ: how much flatter the robust cost is than the IRLS Hessian JᵀWJ says.
+
+    The IRLS weights w = ψ(s)/s give the step, but the curvature of the M-estimator's cost is
+    Σ ψ'(sᵢ) JᵢJᵢᵀ (Huber 1981, §7.6). For every kernel here ψ' ≤ w (a redescender's ψ' even turns
+    negative where it rejects), so (JᵀWJ)⁻¹ understates the variance by κ² ≥ 1 in the sandwich
+    (ΣψᵢJᵢ)(…)ᵀ bread. Scalar, like the block factor, so the Hessian's shape is kept; capped because
+    Σψ' → 0 means the solution sits where the kernel rejects almost everything.
+    """
+    sw, sd = float(np.sum(w)), float(np.sum(dpsi_w))
+    if not (sw > 0 and np.isfinite(sd)) or sd <= sw / cap:
+        return cap if sw > 0 else 1.0
+    return max(sw / sd, 1.0)
+
+
+def covariance(jac, r, w, point, length: float, mode: str, block: int, min_sigma: float = 0.0, h=None,
+               dpsi_w=None):
     """(covariance 3x3, sigma², inflation factor) at the solution.
 
     sigma is floored at ``min_sigma``: noise-free data would otherwise give a zero covariance, i.e.
-    infinite confidence, even along directions the scan does not observe at all.
+    infinite confidence, even along directions the scan does not observe at all. ``h`` may pass
+    JᵀWJ when the caller has it already. ``dpsi_w`` (per row, prior × ψ'(s)) enables the M-estimator
+    bread correction κ² of :func:`bread_factor` in the calibrated mode.
     """
-    h = hessian(jac, w)
+    if h is None:
+        h = hessian(jac, w)
     h_inv = safe_inverse(h)
     sigma2 = max(residual_variance(r, w), min_sigma ** 2)
     cov = sigma2 * h_inv
     f = 1.0
     if mode == "calibrated":
-        f = inflation_factor(jac, r, w, point, h_inv, sigma2, block)
+        if dpsi_w is None:
+            f = inflation_factor(jac, r, w, point, h_inv, sigma2, block)
+        else:
+            # the full M-estimator sandwich: its meat Σ_b g_b g_bᵀ (g = w r J = σ ψ J) is smaller than
+            # σ̂² JᵀWJ when w < 1, its bread larger by κ; only the product is floored at the raw value
+            f = inflation_factor(jac, r, w, point, h_inv, sigma2, block, floor=0.0)
+            f = max(f * bread_factor(w, dpsi_w) ** 2, 1.0)
         cov = f * cov
     cov = 0.5 * (cov + cov.T)
     return cov, sigma2, f

@@ -8,6 +8,7 @@ R (p + v + ω J p) + t to first order (J = 90° rotation), so
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,20 +44,21 @@ def residuals_and_jacobian(pose, source: np.ndarray, rows: Rows, moved: np.ndarr
 
     ``moved`` may pass the already transformed source R p + t (the correspondence search needs it too).
     """
-    c, s = np.cos(pose[2]), np.sin(pose[2])
+    c, s = math.cos(pose[2]), math.sin(pose[2])
     if moved is None:
         p = source[rows.point]
-        q = np.empty_like(p)
-        q[:, 0] = c * p[:, 0] - s * p[:, 1] + pose[0]
-        q[:, 1] = s * p[:, 0] + c * p[:, 1] + pose[1]
+        qx = c * p[:, 0] - s * p[:, 1] + pose[0]
+        qy = s * p[:, 0] + c * p[:, 1] + pose[1]
     else:
         q = moved[rows.point]
-    n = rows.normal
-    r = np.einsum("ij,ij->i", n, q - rows.target)
+        qx, qy = q[:, 0], q[:, 1]
+    nx, ny = rows.normal[:, 0], rows.normal[:, 1]
+    r = nx * (qx - rows.target[:, 0]) + ny * (qy - rows.target[:, 1])
     jac = np.empty((len(r), 3))
-    jac[:, :2] = n @ np.array([[c, -s], [s, c]])        # rows nᵀ R
+    jac[:, 0] = c * nx + s * ny                      # nᵀ R
+    jac[:, 1] = c * ny - s * nx
     # nᵀ J (R p) with J (a, b) = (−b, a), and R p = q − t
-    jac[:, 2] = n[:, 1] * (q[:, 0] - pose[0]) - n[:, 0] * (q[:, 1] - pose[1])
+    jac[:, 2] = ny * (qx - pose[0]) - nx * (qy - pose[1])
     return r, jac
 
 

@@ -33,6 +33,25 @@ def psi(kernel: str, s, c: float):
     return s * weight(kernel, s, c)
 
 
+def dpsi(kernel: str, s, c: float):
+    """psi'(s), the curvature of rho: the M-estimator's Hessian weight (negative where a redescending
+    kernel rejects, which is why IRLS iterates with w = psi/s instead)."""
+    a = np.abs(np.asarray(s, dtype=float))
+    if kernel == "l2":
+        return np.ones_like(a)
+    if kernel == "huber":
+        return np.where(a <= c, 1.0, 0.0)
+    if kernel == "tukey":
+        u2 = (a / c) ** 2
+        return np.where(a < c, (1.0 - u2) * (1.0 - 5.0 * u2), 0.0)
+    if kernel == "cauchy":
+        u2 = (a / c) ** 2
+        return (1.0 - u2) / (1.0 + u2) ** 2
+    if kernel == "geman_mcclure":
+        return c ** 4 * (c * c - 3.0 * a * a) / (c * c + a * a) ** 3
+    raise ValueError(f"unknown kernel {kernel!r}")
+
+
 def weight(kernel: str, s, c: float):
     """IRLS weight psi(s)/s, finite at s = 0 (its limit there)."""
     a = np.abs(np.asarray(s, dtype=float))

@@ -63,18 +63,16 @@ class _Evaluation:
                     else np.zeros(len(corr.tgt), dtype=bool))
         self.rows = build_rows(corr.src, corr.tgt, target.points, target.normals, use_line)
         self.r, self.jac = residuals_and_jacobian(pose, source, self.rows, moved)
-        n = len(source)
+        self.n = n = len(source)
         self.matched = corr.src
-        # per-point residual magnitude and row dimension (1 line row or 2 point rows)
-        if len(self.rows.point) == len(corr.src):   # only line rows, in correspondence order
+        # per matched point: residual magnitude m and row dimension d (1 line row or 2 point rows)
+        line_only = len(self.rows.point) == len(corr.src)   # then rows are in correspondence order
+        if line_only:
             m, d = np.abs(self.r), 1
-            self.mag = np.zeros(n)
-            self.mag[corr.src] = m
-            self.dim = np.ones(n, dtype=int)
         else:
-            self.dim = np.bincount(self.rows.point, minlength=n)
-            self.mag = np.sqrt(np.bincount(self.rows.point, weights=self.r * self.r, minlength=n))
-            m, d = self.mag[corr.src], self.dim[corr.src]
+            m = np.sqrt(np.bincount(self.rows.point, weights=self.r * self.r, minlength=n))[corr.src]
+            d = np.bincount(self.rows.point, minlength=n)[corr.src]
+        self.m, self.d = m, d
         if cfg.kernel == "em":
             sigma2, pi = em_state
             if sigma2 is None:   # first iteration: start EM from the robust scale
@@ -90,27 +88,34 @@ class _Evaluation:
                           else max(cfg.sigma, cfg.min_sigma))
             c = cfg.k if cfg.k is not None else kernels.DEFAULT_K[cfg.kernel]
             w_pt = kernels.weight(cfg.kernel, m / self.sigma, c)
-        point_w = np.zeros(n)
-        point_w[corr.src] = w_pt
         if prior is not None:
-            point_w *= prior
-        self.point_weights = point_w
-        self.w = point_w[self.rows.point]
+            w_pt = w_pt * prior[corr.src]
+        self.matched_weights = w_pt
+        self.w = w_pt if line_only else self.point_weights[self.rows.point]
         self.cost = float(np.sum(self.w * self.r * self.r))
+        self.h = None   # JᵀWJ, set by step() (the final evaluation reuses it)
 
     def step(self) -> np.ndarray | None:
         """Gauss–Newton increment ξ (x, y, θ), or None if the rows cannot determine one."""
-        if np.count_nonzero(self.w > 0) < 3:
+        if np.count_nonzero(self.w) < 3:
             return None
-        h = hessian(self.jac, self.w)
+        self.h = h = hessian(self.jac, self.w)
         g = self.jac.T @ (self.w * self.r)
         # a tiny Levenberg damping keeps unobservable directions (corridors) at the current value
-        damp = 1e-9 * max(np.trace(h), 1e-12)
+        damped = h.copy()
+        damped.flat[::4] += 1e-9 * max(h[0, 0] + h[1, 1] + h[2, 2], 1e-12)
         try:
-            xi = -np.linalg.solve(h + damp * np.eye(3), g)
+            xi = -np.linalg.solve(damped, g)
         except np.linalg.LinAlgError:
             return None
         return xi if np.isfinite(xi).all() else None
+
+    @property
+    def point_weights(self) -> np.ndarray:
+        """(N,) weight of every source point (kernel × prior; 0 without a correspondence)."""
+        w = np.zeros(self.n)
+        w[self.matched] = self.matched_weights
+        return w
 
 
 def _retract(pose, xi) -> np.ndarray:
@@ -201,32 +206,51 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
             if xi is not None:
                 pose = _retract(pose, xi)
     n = len(source)
-    if np.count_nonzero(ev.w > 0) < 3:
+    if np.count_nonzero(ev.w) < 3:
         return _failed(pose, n, history, iterations, searched)
     inlier = np.zeros(n, dtype=bool)
     tau = min(cfg.inlier_sigmas * ev.sigma, cfg.inlier_distance)
-    inlier[ev.matched] = ev.mag[ev.matched] <= tau * np.sqrt(ev.dim[ev.matched])
-    moved = se2.transform_points(pose, source)
-    used = ev.point_weights > 0
-    centre = np.average(moved[used], axis=0, weights=ev.point_weights[used])
+    inlier[ev.matched] = ev.m <= tau * np.sqrt(ev.d)
     # radius of gyration about the weighted centroid: the lever arm that turns radians into metres
-    length = float(np.sqrt(np.average(np.sum((moved[used] - centre) ** 2, axis=1),
-                                      weights=ev.point_weights[used])))
+    # (a rigid motion does not change it, so the source frame serves as well as the target frame)
+    pw = ev.point_weights
+    sw = float(pw.sum())
+    centre = (pw @ source) / sw
+    d = source - centre
+    length = float(np.sqrt((pw @ np.einsum("ij,ij->i", d, d)) / sw))
+    h = ev.h if ev.h is not None else hessian(ev.jac, ev.w)
     cov, sigma2, _ = covariance(ev.jac, ev.r, ev.w, ev.rows.point, length, cfg.covariance,
-                                cfg.covariance_block, cfg.min_sigma)
-    cond, degenerate, weak = conditioning(hessian(ev.jac, ev.w), length, cfg.degeneracy_condition)
+                                cfg.covariance_block, cfg.min_sigma, h=h, dpsi_w=_dpsi_rows(ev, cfg, prior))
+    cond, degenerate, weak = conditioning(h, length, cfg.degeneracy_condition)
     if not (np.isfinite(pose).all() and np.isfinite(cov).all()):
         return _failed(pose, n, history, iterations, searched)
     residuals = np.full(n, np.inf)
-    residuals[ev.matched] = ev.mag[ev.matched] / np.sqrt(ev.dim[ev.matched])
+    residuals[ev.matched] = ev.m / np.sqrt(ev.d)
     dynamic = ~inlier
     if prior is not None:
         dynamic |= prior < 0.5
     return MatchResult(pose=se2.to_pose2(pose), covariance=cov, inlier_ratio=float(inlier.mean()),
                        condition_number=cond, degenerate=degenerate, weak_direction=weak,
-                       converged=converged, iterations=iterations, weights=ev.point_weights,
+                       converged=converged, iterations=iterations, weights=pw,
                        dynamic=dynamic, cost_history=tuple(history), sigma=float(np.sqrt(sigma2)),
                        searched=searched, residuals=residuals)
+
+
+def _dpsi_rows(ev: _Evaluation, cfg: MatchConfig, prior) -> np.ndarray | None:
+    """prior × ψ'(s) per residual row at the final evaluation (None for EM, whose weights are
+    responsibilities, not a kernel's ψ/s). A point-to-point pair uses its 2-D magnitude for both rows,
+    as its IRLS weight does."""
+    if cfg.kernel == "em":
+        return None
+    c = cfg.k if cfg.k is not None else kernels.DEFAULT_K[cfg.kernel]
+    d = kernels.dpsi(cfg.kernel, ev.m / ev.sigma, c)
+    if prior is not None:
+        d = d * prior[ev.matched]
+    if len(ev.rows.point) == len(ev.matched):
+        return d
+    per_point = np.zeros(ev.n)
+    per_point[ev.matched] = d
+    return per_point[ev.rows.point]
 
 
 def _trusted(local: MatchResult, guess, cfg: MatchConfig) -> bool:

@@ -1,0 +1,123 @@
+"""Cross-command review: bad input gives one line naming the file or option, a non-zero exit, no output
+and untouched inputs; `--help` of every command reads well."""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import re
+from pathlib import Path
+
+import pytest
+
+from rsm_graph.cli import COMMANDS, build_parser, main
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture()
+def small_log(repo_root, tmp_path):
+    """The first 40 scans of the demo log as a plain CARMEN file, and their odometry as TUM."""
+    import gzip
+
+    with gzip.open(repo_root / "data" / "demo.clf.gz", "rt") as fh:
+        lines = [next(fh) for _ in range(46)]
+    log = tmp_path / "small.clf"
+    log.write_text("".join(lines))
+    assert main(["export-odometry", str(log), str(tmp_path / "odo.tum")]) == 0
+    return log, tmp_path / "odo.tum"
+
+
+def _one_line_error(capsys, *needles):
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in err, err
+    return err
+
+
+def test_simulate_name_must_be_a_plain_stem(tmp_path, capsys):
+    out = tmp_path / "sim"
+    assert main(["simulate", "office", "--duration", "0.3", "--out", str(out), "--name", "../escaped"]) == 2
+    _one_line_error(capsys, "--name '../escaped'", "plain file stem")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_simulate_out_that_is_a_file_is_refused_and_kept(tmp_path, capsys):
+    target = tmp_path / "notes.txt"
+    target.write_text("keep me\n")
+    assert main(["simulate", "office", "--duration", "0.3", "--out", str(target)]) == 2
+    _one_line_error(capsys, f"--out {target}", "not a folder")
+    assert target.read_text() == "keep me\n" and sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("lidar:\n  beams: -3\n", "lidar.beams: -3 is below the minimum 2"),
+    ("lidar:\n  beems: 10\n", "unknown config key lidar.beems"),
+    ("lidar: [1\n", ":2: invalid YAML"),
+])
+def test_simulate_config_errors_name_the_file(tmp_path, capsys, text, needle):
+    cfg = tmp_path / "sensor.yaml"
+    cfg.write_text(text)
+    assert main(["simulate", "office", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    err = _one_line_error(capsys, needle)
+    assert err.split("error: ", 1)[1].startswith(f"{cfg}"), err  # the file first, exactly once
+    assert err.count(str(cfg)) == 1 and not (tmp_path / "o").exists()
+
+
+def test_log_commands_leave_their_inputs_untouched(small_log, tmp_path, capsys):
+    log, traj = small_log
+    before = {p: (_digest(p), p.stat().st_mtime_ns) for p in (log, traj)}
+    assert main(["info", str(log), "--json", str(tmp_path / "info.json")]) == 0
+    assert main(["export-odometry", str(log), str(tmp_path / "o2.tum"), "--frame", "laser"]) == 0
+    assert main(["map", str(log), str(traj), "--out", str(tmp_path / "map")]) == 0
+    assert {p: (_digest(p), p.stat().st_mtime_ns) for p in (log, traj)} == before
+    assert sorted(p.name for p in (tmp_path / "map").iterdir() if not p.name.startswith(".")) == [
+        "map.pgm", "map.png", "map.yaml"]
+
+
+# The three below fail on the tree of 02:55 UTC: rsm_graph/atomic.py (lead-owned) replaces whatever
+# --out names, and rsm_graph/cli.py lets NotADirectoryError/FileExistsError through as "internal error".
+# A fix is in the reviewer's report; strict xfail turns red as soon as it lands, so remove the marks then.
+ATOMIC_FIX = pytest.mark.xfail(strict=True, reason="needs the atomic.py/cli.py fix from the review report")
+
+
+@ATOMIC_FIX
+def test_map_out_must_not_replace_a_folder_holding_the_inputs(small_log, capsys):
+    log, traj = small_log
+    assert main(["map", str(log), str(traj), "--out", str(log.parent)]) == 2
+    _one_line_error(capsys, str(log.parent))
+    assert log.exists() and traj.exists()
+
+
+@ATOMIC_FIX
+def test_map_out_must_not_replace_a_file(small_log, capsys):
+    log, traj = small_log
+    assert main(["map", str(log), str(traj), "--out", str(traj)]) == 2
+    _one_line_error(capsys, str(traj))
+    assert traj.is_file()
+
+
+@ATOMIC_FIX
+@pytest.mark.parametrize("where", ["folder", "under_a_file"])
+def test_export_odometry_to_an_impossible_path_names_it(small_log, tmp_path, capsys, where):
+    log, traj = small_log
+    out = tmp_path if where == "folder" else traj / "o.tum"
+    assert main(["export-odometry", str(log), str(out)]) == 2
+    err = _one_line_error(capsys, str(out if where == "folder" else traj))
+    assert ".tmp" not in err  # the user's path, not the temporary file's
+
+
+def _subparsers():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_help_states_each_default_once(name):
+    text = re.sub(r"\s+", " ", _subparsers()[name].format_help())
+    doubled = re.findall(r"\(default: [^()]*\) \(default: [^()]*\)", text)
+    assert not doubled, f"rsm-graph {name} --help: {doubled}"
+    assert "Traceback" not in text and text.startswith(f"usage: rsm-graph {name}")
