@@ -22,7 +22,6 @@ from common import median, shared_data  # noqa: E402
 
 from rsm_graph import se2  # noqa: E402
 from rsm_graph.frontend.config import MatchConfig  # noqa: E402
-from rsm_graph.frontend.correspondences import prepare_target  # noqa: E402
 from rsm_graph.frontend.matcher import match_scans  # noqa: E402
 from rsm_graph.sim.scenes import scene_pair, seed_scene  # noqa: E402
 
@@ -260,7 +259,7 @@ def speed_section(cases):
     rng = np.random.default_rng(6)
     # wall-clock and process CPU time: the machine may be shared, and CPU time (all threads of the
     # process, so Open3D's OpenMP workers count too) is what load does not inflate
-    ours, o3d_ms, ours_ok, o3d_ok, ours_prep, ours_cpu, o3d_cpu = [], [], [], [], [], [], []
+    ours, o3d_ms, ours_ok, o3d_ok, ours_cpu, o3d_cpu = [], [], [], [], [], []
     for pair, _, _ in cases:
         guess = se2.compose(pair.true_pose, [*rng.uniform(-0.07, 0.07, 2), rng.uniform(-0.035, 0.035)])
         t0, c0 = time.perf_counter(), time.process_time()
@@ -269,10 +268,6 @@ def speed_section(cases):
         ours_cpu.append(1e3 * (time.process_time() - c0))
         t, a = errors(pair.true_pose, r.pose_vector())
         ours_ok.append(t < SUCCESS_T and a < SUCCESS_R)
-        t0 = time.perf_counter()
-        tgt = prepare_target(pair.target)
-        match_scans(pair.source, tgt, guess)
-        ours_prep.append(1e3 * (time.perf_counter() - t0))
 
         t0, c0 = time.perf_counter(), time.process_time()
         src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.c_[pair.source, np.zeros(len(pair.source))]))

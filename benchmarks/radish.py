@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma list of: {', '.join(VARIANTS)}")
     ap.add_argument("--beam-spacing", action="store_true",
                     help="also run the full pipeline with the beam spacing the log stores, on logs whose "
-                         "per-log config overrides it (the evidence for configs/aces.yaml)")
+                         "per-log config (configs/LOG.yaml) overrides it")
     args = ap.parse_args(argv)
     from rsm_graph.io.relations import read_relations
     from rsm_graph.metrics import relation_error

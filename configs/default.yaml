@@ -1,6 +1,7 @@
 # rsm-graph default pipeline configuration (the same values as the built-in defaults).
 # Every key is optional: a config file only needs the keys it changes. Full reference: README.md.
-# Per-log files (e.g. configs/fr079.yaml) may state sensor facts only.
+# Per-log files (configs/LOG.yaml, read by benchmarks/radish.py) may state sensor facts only; none is
+# needed for the three radish bags (FR079's laser offset comes from /tf_static).
 sensor:
   scan_topic: null        # bag topic / CARMEN laser message (null: automatic)
   odom_topic: null

@@ -74,7 +74,8 @@ def test_map_from_trajectory(tmp_path, capsys):
     assert main(["map", str(tmp_path / "r.clf"), str(tmp_path / "t.tum"), "--out", str(tmp_path / "m"),
                  "--resolution", "0.1"]) == 0
     assert "from 6 of 12 scans" in capsys.readouterr().out
-    assert sorted(p.name for p in (tmp_path / "m").iterdir()) == ["map.pgm", "map.png", "map.yaml"]
+    assert sorted(p.name for p in (tmp_path / "m").iterdir() if not p.name.startswith(".")) == [
+        "map.pgm", "map.png", "map.yaml"]
     m = read_map(tmp_path / "m" / "map.yaml")
     occ = m.occupancy()
     assert (occ == 1).sum() > 100 and (occ == 0).sum() > 1000

@@ -114,3 +114,22 @@ def test_noise_free_data_never_gives_a_zero_covariance():
     assert vals.min() > 0 and np.isfinite(vals).all()
     assert r.covariance[0, 0] > 1e3 * r.covariance[1, 1]   # the unobservable x stays loose
     gtsam.noiseModel.Gaussian.Covariance(r.covariance)      # usable as a GTSAM noise model
+
+
+def test_bread_factor_is_the_ratio_of_irls_to_m_estimator_curvature():
+    from rsm_graph.frontend import kernels
+    from rsm_graph.frontend.covariance import bread_factor
+
+    s = np.random.default_rng(5).normal(size=200_000)
+    assert bread_factor(kernels.weight("l2", s, 1.0), kernels.dpsi("l2", s, 1.0)) == 1.0
+    c = kernels.DEFAULT_K["cauchy"]
+    kappa = bread_factor(kernels.weight("cauchy", s, c), kernels.dpsi("cauchy", s, c))
+    # E[w] / E[psi'] under a standard normal, by quadrature
+    x = np.linspace(-12, 12, 200_001)
+    pdf = np.exp(-0.5 * x * x) / np.sqrt(2 * np.pi)
+    u2 = (x / c) ** 2
+    expected = np.trapezoid(pdf / (1 + u2), x) / np.trapezoid(pdf * (1 - u2) / (1 + u2) ** 2, x)
+    assert kappa == pytest.approx(expected, rel=5e-3)
+    assert kappa > 1.1   # the IRLS Hessian alone would be over-confident by kappa^2 in variance
+    # a cost that rejects nearly everything: capped, never negative or infinite
+    assert bread_factor(np.full(10, 0.01), np.full(10, -0.5)) == 10.0

@@ -203,3 +203,14 @@ def test_thinning_keeps_one_point_per_spacing_and_results_cover_every_point():
     assert r.weights.shape == r.dynamic.shape == r.residuals.shape == (len(pair.source),)
     dense = match_scans(pair.source, pair.target, pair.true_pose, MatchConfig(source_spacing=0.0))
     assert _err(pair.true_pose, r)[0] < 0.01 and _err(pair.true_pose, dense)[0] < 0.01
+
+
+def test_scalar_3x3_solve_matches_numpy():
+    from rsm_graph.frontend.matcher import _solve3
+
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        a = rng.normal(size=(6, 3))
+        h, g = a.T @ a, rng.normal(size=3)
+        np.testing.assert_allclose(_solve3(h, g, 1e-9), np.linalg.solve(h + 1e-9 * np.eye(3), g), rtol=1e-9)
+    assert _solve3(np.zeros((3, 3)), np.ones(3), 0.0) is None

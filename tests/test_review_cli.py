@@ -66,6 +66,22 @@ def test_simulate_config_errors_name_the_file(tmp_path, capsys, text, needle):
     assert err.count(str(cfg)) == 1 and not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("kind, needle", [
+    ("folder", "is a folder, expected a world file"),
+    ("binary", "not a text file"),
+    ("empty", "got an empty file"),
+])
+def test_simulate_bad_world_file_is_one_line(tmp_path, capsys, kind, needle):
+    world = tmp_path / "w.yaml"
+    if kind == "folder":
+        world.mkdir()
+    else:
+        world.write_bytes(b"\xff\xfe\x00\x01" if kind == "binary" else b"")
+    assert main(["simulate", str(world), "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, f"{world}: ", needle)
+    assert not (tmp_path / "o").exists()
+
+
 def test_log_commands_leave_their_inputs_untouched(small_log, tmp_path, capsys):
     log, traj = small_log
     before = {p: (_digest(p), p.stat().st_mtime_ns) for p in (log, traj)}
@@ -77,7 +93,7 @@ def test_log_commands_leave_their_inputs_untouched(small_log, tmp_path, capsys):
         "map.pgm", "map.png", "map.yaml"]
 
 
-# The three below fail on the tree of 02:55 UTC: rsm_graph/atomic.py (lead-owned) replaces whatever
+# The two below fail on the tree of 02:55 UTC: rsm_graph/atomic.py (lead-owned) replaces whatever
 # --out names, and rsm_graph/cli.py lets NotADirectoryError/FileExistsError through as "internal error".
 # A fix is in the reviewer's report; strict xfail turns red as soon as it lands, so remove the marks then.
 ATOMIC_FIX = pytest.mark.xfail(strict=True, reason="needs the atomic.py/cli.py fix from the review report")
@@ -91,12 +107,18 @@ def test_map_out_must_not_replace_a_folder_holding_the_inputs(small_log, capsys)
     assert log.exists() and traj.exists()
 
 
-@ATOMIC_FIX
-def test_map_out_must_not_replace_a_file(small_log, capsys):
+@pytest.mark.parametrize("argv", [
+    ["export-odometry", "{log}", "{log}"],
+    ["info", "{log}", "--json", "{log}"],
+    ["map", "{log}", "{traj}", "--out", "{traj}"],
+    ["map", "{log}", "{traj}", "--out", "{log}"],
+])
+def test_an_output_path_naming_an_input_is_refused(small_log, capsys, argv):
     log, traj = small_log
-    assert main(["map", str(log), str(traj), "--out", str(traj)]) == 2
-    _one_line_error(capsys, str(traj))
-    assert traj.is_file()
+    before = {p: _digest(p) for p in (log, traj)}
+    assert main([a.format(log=log, traj=traj) for a in argv]) == 2
+    _one_line_error(capsys, "is an input of this command")
+    assert {p: _digest(p) for p in (log, traj) if p.is_file()} == before
 
 
 @ATOMIC_FIX

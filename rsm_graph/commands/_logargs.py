@@ -33,3 +33,14 @@ def skipped_note(reader) -> str:
         return ""
     first = st.skipped_examples[0] if st.skipped_examples else ""
     return f"skipped {st.skipped} malformed record(s) (first: {first})"
+
+
+def refuse_overwriting_inputs(out, *inputs) -> None:
+    """Stop before any work when an output path names one of the inputs (it would be replaced)."""
+    import os
+
+    from ..errors import RsmError
+
+    for path in inputs:
+        if path is not None and os.path.exists(out) and os.path.exists(path) and os.path.samefile(out, path):
+            raise RsmError(f"{out}: is an input of this command; choose another output path")

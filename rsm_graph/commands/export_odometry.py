@@ -1,7 +1,7 @@
 """`rsm-graph export-odometry`: the raw odometry pose at every scan stamp, as a TUM trajectory."""
 from __future__ import annotations
 
-from ._logargs import add_log_arguments, open_log, skipped_note
+from ._logargs import add_log_arguments, open_log, refuse_overwriting_inputs, skipped_note
 
 HELP = "write the raw odometry pose at every scan stamp as a TUM trajectory (the baseline to compare against)"
 DESCRIPTION = (HELP + ". Odometry is interpolated on SE(2) at each scan stamp (bags) or taken from the laser "
@@ -25,6 +25,7 @@ def main(args) -> int:
     from ..progress import Progress
     from ..se2 import compose, from_pose2
 
+    refuse_overwriting_inputs(args.out, args.log)
     reader = open_log(args)
     stamps, poses = [], []
     bar = Progress(None, "export-odometry")

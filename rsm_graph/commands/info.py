@@ -1,7 +1,7 @@
 """`rsm-graph info`: what a scan log holds (one streaming pass)."""
 from __future__ import annotations
 
-from ._logargs import add_log_arguments, open_log, skipped_note
+from ._logargs import add_log_arguments, open_log, refuse_overwriting_inputs, skipped_note
 
 HELP = "summarise a scan log: scans, duration, beams, FOV, range limits, rates, topics, odometry"
 
@@ -60,6 +60,8 @@ def main(args) -> int:
 
     from ..atomic import write_text
 
+    if args.json:
+        refuse_overwriting_inputs(args.json, args.log)
     reader = open_log(args)
     s = summarise(reader)
     rate = f"{s['scan_rate_hz']:.2f} Hz" if s["scan_rate_hz"] else "n/a"

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._logargs import add_log_arguments, open_log, skipped_note
+from ._logargs import add_log_arguments, open_log, refuse_overwriting_inputs, skipped_note
 
 HELP = "build an occupancy grid (map.pgm + map.yaml) and map.png from a log and a TUM trajectory"
 DESCRIPTION = (HELP + ". Each scan is placed at the trajectory pose with the nearest stamp (within --tol); "
@@ -14,13 +14,14 @@ def add_arguments(parser) -> None:
     add_log_arguments(parser)
     parser.add_argument("trajectory", metavar="TRAJ.tum", help="poses for the scans (TUM), e.g. from `run`")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced as a whole)")
-    parser.add_argument("--resolution", type=float, default=0.05, help="cell size (m)")
+    parser.add_argument("--resolution", type=float, default=0.05, metavar="M", help="cell size (m)")
     parser.add_argument("--frame", choices=("base", "laser"), default="base",
                         help="whether the trajectory holds robot (base) poses or laser poses")
-    parser.add_argument("--tol", type=float, default=1e-3, help="stamp matching tolerance (s)")
-    parser.add_argument("--scan-step", type=int, default=1, help="use every k-th matched scan")
-    parser.add_argument("--beam-step", type=int, default=1, help="use every k-th beam")
-    parser.add_argument("--max-range", type=float, help="clip beams to this range (m)")
+    parser.add_argument("--tol", type=float, default=1e-3, metavar="S", help="stamp matching tolerance (s)")
+    parser.add_argument("--scan-step", type=int, default=1, metavar="K", help="use every k-th matched scan")
+    parser.add_argument("--beam-step", type=int, default=1, metavar="K", help="use every k-th beam")
+    parser.add_argument("--max-range", type=float, default=argparse.SUPPRESS, metavar="M",
+                        help="clip beams to this range (m) (default: no clipping)")
     # SUPPRESS keeps the help formatter from adding "(default: None)" after the default stated in words
     parser.add_argument("--title", default=argparse.SUPPRESS, help="PNG title (default: the log's file name)")
 
@@ -41,6 +42,7 @@ def main(args) -> int:
 
     if not args.resolution > 0 or args.scan_step < 1 or args.beam_step < 1 or not args.tol >= 0:
         raise RsmError("--resolution must be > 0, --tol >= 0, --scan-step and --beam-step >= 1")
+    refuse_overwriting_inputs(args.out, args.log, args.trajectory)
     stamps, poses = read_tum(args.trajectory)
     reader = open_log(args)
     used_scans, used_poses, total = [], [], 0
@@ -54,7 +56,7 @@ def main(args) -> int:
         raise RsmError(f"no scan of {args.log} has a pose in {args.trajectory} within {args.tol:g} s "
                        f"(log stamps {reader.stats.format}; first trajectory stamp {stamps[0]!r})")
     grid = build_grid(np.array(used_poses), used_scans, resolution=args.resolution, frame=args.frame,
-                      scan_step=args.scan_step, beam_step=args.beam_step, max_range=args.max_range)
+                      scan_step=args.scan_step, beam_step=args.beam_step, max_range=getattr(args, "max_range", None))
     with atomic_directory(args.out) as tmp:
         write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
         plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={Path(args.trajectory).name: poses},

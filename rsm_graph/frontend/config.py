@@ -60,12 +60,13 @@ class MatchConfig:
     reuse_distance: float = field(default=0.005, metadata=dict(
         min=0.0, help="metres: correspondences are kept when no source point moved farther in a step"))
     max_iterations: int = field(default=40, metadata=dict(min=1, max=1000, help="Gauss-Newton iteration limit"))
-    tolerance_translation: float = field(default=5e-4, metadata=dict(
-        min=0.0, help="metres: converged when the increment is below this and the rotation tolerance"))
-    tolerance_rotation: float = field(default=5e-4, metadata=dict(min=0.0, help="radians (see above)"))
+    tolerance_translation: float = field(default=1e-3, metadata=dict(
+        min=0.0, help="metres: converged when the increment is below this and the rotation tolerance "
+                      "(the final step on all points moves the thinned solution by 1-3 mm anyway)"))
+    tolerance_rotation: float = field(default=1e-3, metadata=dict(min=0.0, help="radians (see above)"))
     tolerance_cost: float = field(default=1e-4, metadata=dict(
         min=0.0, help="converged when the relative cost drop is below this and the inlier ratio is stable"))
-    normal_neighbors: int = field(default=10, metadata=dict(
+    normal_neighbors: int = field(default=7, metadata=dict(
         min=3, max=50, help="target neighbours used to fit a line normal"))
     normal_radius: float = field(default=2.0, metadata=dict(
         min=0.001, help="metres: neighbours farther than this do not take part in the normal fit"))

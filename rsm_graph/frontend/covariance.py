@@ -8,6 +8,13 @@ over blocks of consecutive beams, Σ_s = H⁻¹ (Σ_b g_b g_bᵀ) H⁻¹ with g_
 applies it as a variance-inflation factor f = tr(Σ_raw⁻¹ Σ_s)/3 ≥ 1 on the raw covariance. Using a
 scalar factor keeps the raw shape: directions the scan does not observe stay as loose as the Hessian
 says (the sandwich alone is unreliable exactly there, where H and the g_b are both near zero).
+
+The sandwich's bread is the M-estimator's curvature Σ ψ'(sᵢ) JᵢJᵢᵀ, not the IRLS matrix JᵀWJ (Huber
+1981, §7.6): ψ' ≤ w = ψ/s for every kernel here, so the calibrated estimate also carries κ² with
+κ = Σw/Σψ' (:func:`bread_factor`; about 1.2 for Cauchy on Gaussian residuals). With both parts the
+meat may come out below σ̂² JᵀWJ (w < 1 shrinks it); only the product is floored at the raw value.
+Measured on static ray-cast pairs (benchmarks/frontend.py §4): raw mean NEES ≈ 1.4× the ideal 3,
+block sandwich alone ≈ 1.4×, with the bread correction ≈ 1.15×.
 """
 from __future__ import annotations
 

@@ -13,9 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_EX = np.array([1.0, 0.0])
-_EY = np.array([0.0, 1.0])
-
 
 @dataclass(frozen=True)
 class Rows:
@@ -32,9 +29,12 @@ def build_rows(src_idx, tgt_idx, target_points, target_normals, use_line) -> Row
         return Rows(point=src_idx, normal=target_normals[tgt_idx], target=target_points[tgt_idx])
     li, pi = src_idx[use_line], src_idx[~use_line]
     lt, pt = tgt_idx[use_line], tgt_idx[~use_line]
-    n_p = len(pi)
+    n_l, n_p = len(li), len(pi)
     point = np.concatenate([li, pi, pi])
-    normal = np.concatenate([target_normals[lt], np.tile(_EX, (n_p, 1)), np.tile(_EY, (n_p, 1))])
+    normal = np.zeros((n_l + 2 * n_p, 2))
+    normal[:n_l] = target_normals[lt]
+    normal[n_l:n_l + n_p, 0] = 1.0          # the x row of each point-to-point pair
+    normal[n_l + n_p:, 1] = 1.0             # and its y row
     tq = np.concatenate([target_points[lt], target_points[pt], target_points[pt]])
     return Rows(point=point, normal=normal, target=tq)
 

@@ -102,13 +102,8 @@ class _Evaluation:
         self.h = h = hessian(self.jac, self.w)
         g = self.jac.T @ (self.w * self.r)
         # a tiny Levenberg damping keeps unobservable directions (corridors) at the current value
-        damped = h.copy()
-        damped.flat[::4] += 1e-9 * max(h[0, 0] + h[1, 1] + h[2, 2], 1e-12)
-        try:
-            xi = -np.linalg.solve(damped, g)
-        except np.linalg.LinAlgError:
-            return None
-        return xi if np.isfinite(xi).all() else None
+        xi = _solve3(h, g, 1e-9 * max(h[0, 0] + h[1, 1] + h[2, 2], 1e-12))
+        return None if xi is None else -xi
 
     @property
     def point_weights(self) -> np.ndarray:
@@ -116,6 +111,23 @@ class _Evaluation:
         w = np.zeros(self.n)
         w[self.matched] = self.matched_weights
         return w
+
+
+def _solve3(h, g, damp: float) -> np.ndarray | None:
+    """(h + damp·I)⁻¹ g for a symmetric 3x3 h by the adjugate, in scalar math: np.linalg.solve's
+    per-call overhead is several times the arithmetic at this size. None if singular or not finite."""
+    (a, b, c), (_, e, f), (_, _, i) = h.tolist()
+    a, e, i = a + damp, e + damp, i + damp
+    co_a, co_b, co_c = e * i - f * f, c * f - b * i, b * f - c * e
+    det = a * co_a + b * co_b + c * co_c
+    if not math.isfinite(det) or abs(det) <= 1e-300:
+        return None
+    g0, g1, g2 = g.tolist()
+    x = (co_a * g0 + co_b * g1 + co_c * g2) / det
+    y = (co_b * g0 + (a * i - c * c) * g1 + (b * c - a * f) * g2) / det
+    z = (co_c * g0 + (b * c - a * f) * g1 + (a * e - b * b) * g2) / det
+    xi = np.array([x, y, z])
+    return xi if np.isfinite(xi).all() else None
 
 
 def _retract(pose, xi) -> np.ndarray:

@@ -131,7 +131,8 @@ def _check_route(route: np.ndarray, segments: np.ndarray, circles: np.ndarray, p
 def world_from_dict(data: Mapping[str, Any], path: str = "<world>") -> World:
     """Validate a world mapping (see the module docstring) and build the :class:`World`."""
     if not isinstance(data, Mapping):
-        raise InputError(path, f"a world must be a mapping, got {type(data).__name__}")
+        got = "an empty file" if data is None else type(data).__name__
+        raise InputError(path, f"a world must be a mapping of keys ({', '.join(WORLD_KEYS)}), got {got}")
     unknown = sorted(set(data) - set(WORLD_KEYS))
     if unknown:
         raise InputError(path, f"unknown world key(s) {', '.join(unknown)}; valid keys: {', '.join(WORLD_KEYS)}")
@@ -172,10 +173,14 @@ def load_world(name_or_path: str | Path) -> World:
     path = WORLDS_DIR / f"{text_name}.yaml" if text_name in builtin_worlds() else Path(text_name)
     if not path.exists():
         raise InputError(path, f"no such world file (built-in worlds: {', '.join(builtin_worlds())})")
+    if path.is_dir():
+        raise InputError(path, "is a folder, expected a world file (.yaml or .json)")
     try:
         text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(path, f"cannot read: {exc}") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "not a text file (expected a YAML or JSON world)") from None
     if path.suffix.lower() == ".json":
         try:
             data = json.loads(text)
