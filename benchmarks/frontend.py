@@ -155,7 +155,7 @@ def nees_section(n: int):
             e = se2.log(se2.between(pair.true_pose, r.pose_vector()))
             out.append(float(e @ np.linalg.solve(r.covariance, e)))
     print(f"raw sigma^2 (J^T W J)^-1: median NEES {median(raw):.2f}, mean {np.mean(raw):.2f}")
-    print(f"calibrated (block sandwich): median NEES {median(cal):.2f}, mean {np.mean(cal):.2f} "
+    print(f"calibrated (M-estimator block sandwich): median NEES {median(cal):.2f}, mean {np.mean(cal):.2f} "
           f"(target median in [1, 9]); over-confidence of raw = {np.mean(raw) / 3:.1f}x in variance")
     return raw, cal
 

@@ -33,8 +33,12 @@ def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     if voxel <= 0 or len(points) == 0:
         return points
     cells = np.floor(points / voxel).astype(np.int64)
-    _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    # one integer key per cell whose order is the lexicographic (x, y) order: a 1-D unique is several
+    # times faster than np.unique(axis=0), which sorts a structured view
+    cells -= cells.min(axis=0)
+    key = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
-    sums = np.zeros((len(counts), 2))
-    np.add.at(sums, inverse, points)
+    sums = np.column_stack((np.bincount(inverse, points[:, 0], len(counts)),
+                            np.bincount(inverse, points[:, 1], len(counts))))
     return sums / counts[:, None]

@@ -62,3 +62,17 @@ def test_detection_scores_by_hand():
     d = detection_scores(flags, truth)
     assert (d.true_positives, d.false_positives, d.false_negatives) == (2, 1, 1)
     assert np.isclose(d.precision, 2 / 3) and np.isclose(d.recall, 2 / 3) and np.isclose(d.f1(), 2 / 3)
+
+
+def test_interrupted_demo_stops_its_baseline_process_and_leaves_nothing(short_log, tmp_path, monkeypatch, capsys):
+    import multiprocessing
+
+    def interrupted(*args, **kwargs):  # Ctrl-C while the robust run is going and the baseline still runs
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("rsm_graph.pipeline.run_pipeline", interrupted)
+    out = tmp_path / "out"
+    assert cli.main(["demo", "--log", str(short_log), "--out", str(out), "--no-progress"]) == 130
+    assert multiprocessing.active_children() == []  # the baseline worker was stopped, not left running
+    assert "interrupted" in capsys.readouterr().err and not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

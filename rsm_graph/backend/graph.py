@@ -11,6 +11,7 @@ optimised with different kernels/optimisers, be written to g2o and be reported e
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -30,6 +31,12 @@ class Edge:
     def __post_init__(self):
         if self.kind not in EDGE_KINDS:
             raise ValueError(f"edge kind must be one of {EDGE_KINDS}, got {self.kind!r}")
+
+    @cached_property
+    def gaussian(self):
+        """The edge's GTSAM Gaussian noise model, built (and checked) once: the pipeline re-optimises the
+        growing graph many times, and building every model again dominated the graph construction."""
+        return noise.gaussian(self.covariance)
 
 
 @dataclass
@@ -80,7 +87,7 @@ class PoseGraph:
         graph.add(gtsam.PriorFactorPose2(keys[0], gtsam.Pose2(*self.nodes[keys[0]]), prior))
         kinds.append("prior")
         for e in self.edges:
-            model = noise.gaussian(e.covariance)
+            model = e.gaussian
             if e.kind in robust_kinds:
                 model = noise.robust(model, kernel, constant)
             graph.add(gtsam.BetweenFactorPose2(e.i, e.j, gtsam.Pose2(*e.measurement), model))

@@ -82,7 +82,6 @@ def main(args) -> int:
     import json
     import multiprocessing
     import sys
-    from concurrent.futures import ProcessPoolExecutor
     from dataclasses import replace
 
     import numpy as np
@@ -115,8 +114,8 @@ def main(args) -> int:
     # the baseline runs in a second process while this one runs the robust default (2 cores: half the time)
     pool = baseline = base = None
     if not args.no_baseline:
-        pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
-        baseline = pool.submit(run_trajectory, str(log), args.config, BASELINE_OVERRIDES)
+        pool = multiprocessing.get_context("spawn").Pool(1)
+        baseline = pool.apply_async(run_trajectory, (str(log), args.config, BASELINE_OVERRIDES))
     if not args.no_progress:
         print(f"robust default pipeline on {log}" + ("" if args.no_baseline else
               " (the L2 / no-edge-policy run goes on in a second process)"), file=sys.stderr)
@@ -126,10 +125,11 @@ def main(args) -> int:
             print("scoring the front end's dynamic points against the simulator's labels ...", file=sys.stderr)
         detection, persistence_only = dynamic_detection(scans, result.poses, labels, config.matcher)
         if baseline is not None:
-            base = baseline.result()
+            base = baseline.get()
     finally:
         if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+            pool.terminate()  # an error or Ctrl-C in this process must not wait for the baseline run
+            pool.join()
 
     scores = {}
     if all(s.odom is not None for s in scans):

@@ -91,7 +91,8 @@ class MatchConfig:
     degeneracy_condition: float = field(default=25.0, metadata=dict(
         min=1.0, help="condition number of the (scale-balanced) J^T W J above which a match is degenerate"))
     covariance: Literal["raw", "calibrated"] = field(default="calibrated", metadata=dict(
-        help="raw = sigma^2 (J^T W J)^-1; calibrated = block-sandwich estimate robust to correlated beams"))
+        help="raw = sigma^2 (J^T W J)^-1; calibrated = M-estimator sandwich (bread from psi', meat over blocks of "
+             "consecutive beams), robust to correlated beams"))
     covariance_block: int = field(default=8, metadata=dict(
         min=1, help="consecutive source points per block in the calibrated (cluster-robust) covariance"))
     persistence: PersistenceConfig = field(default_factory=PersistenceConfig, metadata=dict(

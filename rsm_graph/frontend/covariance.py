@@ -13,8 +13,9 @@ The sandwich's bread is the M-estimator's curvature Σ ψ'(sᵢ) JᵢJᵢᵀ, no
 1981, §7.6): ψ' ≤ w = ψ/s for every kernel here, so the calibrated estimate also carries κ² with
 κ = Σw/Σψ' (:func:`bread_factor`; about 1.2 for Cauchy on Gaussian residuals). With both parts the
 meat may come out below σ̂² JᵀWJ (w < 1 shrinks it); only the product is floored at the raw value.
-Measured on static ray-cast pairs (benchmarks/frontend.py §4): raw mean NEES ≈ 1.4× the ideal 3,
-block sandwich alone ≈ 1.4×, with the bread correction ≈ 1.15×.
+Measured on 200 static ray-cast pairs (benchmarks/frontend.py §4; ideal mean 3, median 2.37): raw
+mean 4.65 / median 3.19; the block sandwich alone inflated it by only ~1.01; with the bread
+correction mean 4.02 / median 2.87. Still ~1.2-1.3x over-confident, mostly from a tail of a few pairs.
 """
 from __future__ import annotations
 
