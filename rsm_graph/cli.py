@@ -27,6 +27,15 @@ COMMANDS = {
 }
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows real defaults only: "(default: None)" / "(default: False)" on optional values and flags is noise."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -45,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         p = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
-                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                           formatter_class=_HelpFormatter)
         module.add_arguments(p)
         p.set_defaults(_main=module.main)
     return parser
@@ -70,12 +79,12 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
-    except (RsmError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+    except (RsmError, ValueError, OSError) as exc:
         if debug:
             raise
         code = getattr(exc, "exit_code", 2)
         if isinstance(exc, OSError) and exc.filename:
-            msg = f"{exc.filename}: {exc.strerror}"
+            msg = f"{exc.filename}: {exc.strerror or exc}"
         else:
             msg = str(exc)
         print(f"rsm-graph {args.command}: error: {msg}", file=sys.stderr)

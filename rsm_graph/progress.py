@@ -17,6 +17,7 @@ class Progress:
         self.count = 0
         self.start = time.perf_counter()
         self._last = 0.0
+        self._width = 0
         self.min_interval = min_interval
 
     def update(self, n: int = 1) -> None:
@@ -39,7 +40,9 @@ class Progress:
                     f"{rate:6.1f} {self.unit}/s {eta_s}")
         else:
             text = f"\r{self.label} {self.count} {self.unit} {rate:6.1f} {self.unit}/s"
-        self.stream.write(text)
+        # pad to the previous line's length: "\r" alone leaves the tail of a longer line ("done     0s")
+        self.stream.write(text.ljust(self._width))
+        self._width = len(text)
         self.stream.flush()
 
     def close(self) -> None:

@@ -3,7 +3,7 @@ import os
 
 import pytest
 
-from rsm_graph.atomic import atomic_directory, atomic_write, write_text
+from rsm_graph.atomic import OUTPUT_MARKER, atomic_directory, atomic_write, write_text
 
 
 def test_atomic_write_replaces_only_on_success(tmp_path):
@@ -28,12 +28,28 @@ def test_atomic_directory_swaps_in_whole_or_leaves_old(tmp_path):
         with atomic_directory(out) as d:
             (d / "b.txt").write_text("partial")
             raise KeyboardInterrupt
-    assert sorted(os.listdir(out)) == ["a.txt"]
+    assert sorted(os.listdir(out)) == [OUTPUT_MARKER, "a.txt"]
     assert sorted(os.listdir(tmp_path)) == ["run"]
     with atomic_directory(out) as d:
         (d / "c.txt").write_text("2")
-    assert sorted(os.listdir(out)) == ["c.txt"]
+    assert sorted(os.listdir(out)) == [OUTPUT_MARKER, "c.txt"]
     assert sorted(os.listdir(tmp_path)) == ["run"]
+
+
+def test_atomic_directory_never_replaces_what_it_did_not_write(tmp_path):
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "log.clf").write_text("input")
+    (tmp_path / "file.txt").write_text("input")
+    for target in (tmp_path / "data", tmp_path / "file.txt"):
+        with pytest.raises(OSError, match="not"):
+            with atomic_directory(target) as d:
+                (d / "a.txt").write_text("1")
+    assert (tmp_path / "data" / "log.clf").read_text() == "input" and (tmp_path / "file.txt").read_text() == "input"
+    assert sorted(os.listdir(tmp_path)) == ["data", "file.txt"]
+    (tmp_path / "empty").mkdir()
+    with atomic_directory(tmp_path / "empty") as d:
+        (d / "a.txt").write_text("1")
+    assert (tmp_path / "empty" / "a.txt").exists()
 
 
 def test_outputs_get_ordinary_permissions(tmp_path):

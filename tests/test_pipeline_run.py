@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from rsm_graph import se2
+from rsm_graph.atomic import OUTPUT_MARKER
 from rsm_graph.cli import main as cli
 from rsm_graph.errors import ConfigError, RsmError
 from rsm_graph.pipeline import PipelineConfig, load_config, run_pipeline
@@ -107,6 +108,7 @@ def test_failure_while_writing_leaves_previous_output_untouched(short_log, tmp_p
     out = tmp_path / "out"
     out.mkdir()
     (out / "old.txt").write_text("previous run")
+    (out / OUTPUT_MARKER).write_text("")  # an earlier output folder, which a run may replace
     cfg = tmp_path / "c.yaml"
     cfg.write_text(NO_PICTURES)
 
@@ -115,7 +117,7 @@ def test_failure_while_writing_leaves_previous_output_untouched(short_log, tmp_p
 
     monkeypatch.setattr("rsm_graph.io.g2o.write_g2o", boom)
     assert cli(["run", str(short_log), "--config", str(cfg), "--out", str(out), "--no-progress"]) == 130
-    assert [p.name for p in out.iterdir()] == ["old.txt"]
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUT_MARKER, "old.txt"]
     assert [p for p in tmp_path.iterdir() if p.name.startswith(".out")] == []
 
 

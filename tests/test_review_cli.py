@@ -93,13 +93,6 @@ def test_log_commands_leave_their_inputs_untouched(small_log, tmp_path, capsys):
         "map.pgm", "map.png", "map.yaml"]
 
 
-# The two below fail on the tree of 02:55 UTC: rsm_graph/atomic.py (lead-owned) replaces whatever
-# --out names, and rsm_graph/cli.py lets NotADirectoryError/FileExistsError through as "internal error".
-# A fix is in the reviewer's report; strict xfail turns red as soon as it lands, so remove the marks then.
-ATOMIC_FIX = pytest.mark.xfail(strict=True, reason="needs the atomic.py/cli.py fix from the review report")
-
-
-@ATOMIC_FIX
 def test_map_out_must_not_replace_a_folder_holding_the_inputs(small_log, capsys):
     log, traj = small_log
     assert main(["map", str(log), str(traj), "--out", str(log.parent)]) == 2
@@ -121,7 +114,6 @@ def test_an_output_path_naming_an_input_is_refused(small_log, capsys, argv):
     assert {p: _digest(p) for p in (log, traj) if p.is_file()} == before
 
 
-@ATOMIC_FIX
 @pytest.mark.parametrize("where", ["folder", "under_a_file"])
 def test_export_odometry_to_an_impossible_path_names_it(small_log, tmp_path, capsys, where):
     log, traj = small_log
@@ -143,3 +135,19 @@ def test_help_states_each_default_once(name):
     doubled = re.findall(r"\(default: [^()]*\) \(default: [^()]*\)", text)
     assert not doubled, f"rsm-graph {name} --help: {doubled}"
     assert "Traceback" not in text and text.startswith(f"usage: rsm-graph {name}")
+
+
+def test_progress_bar_final_line_leaves_no_tail_of_the_previous_one():
+    import io
+
+    from rsm_graph.progress import Progress
+
+    stream = io.StringIO()
+    bar = Progress(100, "x", stream=stream, enabled=True, min_interval=0.0)
+    bar.update(50)
+    bar.close()
+    screen = ""
+    for segment in stream.getvalue().split("\r")[1:]:  # what a terminal shows after each carriage return
+        segment = segment.rstrip("\n")
+        screen = segment + screen[len(segment):]
+    assert screen.rstrip().endswith("done"), repr(screen)
