@@ -40,7 +40,7 @@ loop_closure:
   search_radius: 4.0
   min_travel: 10.0
   every: 3
-  max_candidates: 1
+  max_candidates: 2
   submap_keyframes: 5
   min_inlier_ratio: 0.6
   gate_probability: 0.999
@@ -49,6 +49,7 @@ loop_closure:
   search_window_xy: 1.5
   max_search_radius: 10.0
   max_search_window_xy: 4.0
+  search_resolution: 0.1
   search_window_theta: 20.0
   optimize_every: 50
   reoptimize_xy: 0.2

@@ -152,12 +152,15 @@ class _Tracker:
         self.last_loop_kf = -(10 ** 9)  # newest keyframe with an accepted loop closure
         self.loops: list[tuple[int, int]] = []
         self._since_opt = 0
+        # prepared loop targets by keyframe range: consecutive searches keep finding the same old
+        # places, and a target only changes when an optimisation moves the keyframes
+        self._loop_targets: dict[tuple[int, int, int], object] = {}
         off = config.sensor.laser_offset
         self.laser_offset = None if off is None else np.array([off[0], off[1], np.radians(off[2])])
         lc = config.loop_closure
         self.loop_matcher = dataclasses.replace(
             config.matcher, search_window_xy=lc.search_window_xy,
-            search_window_theta=float(np.radians(lc.search_window_theta)))
+            search_window_theta=float(np.radians(lc.search_window_theta)), search_resolution=lc.search_resolution)
 
     # -- per scan ---------------------------------------------------------------------------------
     def add_scan(self, scan) -> None:
@@ -310,8 +313,6 @@ class _Tracker:
 
     # -- loop closures ----------------------------------------------------------------------------
     def _close_loops(self, i: int) -> None:
-        from .frontend.correspondences import prepare_target
-
         lc = self.cfg.loop_closure
         poses = np.array(self.est)
         travelled = np.array(self.travelled)
@@ -329,15 +330,14 @@ class _Tracker:
         # (searching only if it looks bad) suffices, and one loop closure per search keeps it anchored
         tracking = i - self.last_loop_kf <= 2 * lc.every
         for j in cands:
-            lo, hi = max(0, j - lc.submap_keyframes), min(i, j + lc.submap_keyframes + 1)
-            target_pts = self._submap(range(lo, hi), j)
-            if len(target_pts) < self.cfg.preprocess.min_points:
+            target = self._loop_target(j, i)
+            if target is None:
                 continue
             predicted = se2.between(poses[j], poses[i])
             self.stats.loops_tried += 1
             matcher = self.loop_matcher if window <= lc.search_window_xy else \
                 dataclasses.replace(self.loop_matcher, search_window_xy=window)
-            match = self._match(source, prepare_target(target_pts, matcher), predicted,
+            match = self._match(source, target, predicted,
                                 config=matcher, initial_search="auto" if tracking else "always")
             verdict = loop_closure.verify(match, predicted, travelled[i] - travelled[j], lc,
                                           self.cfg.edge_policy.degenerate_sigma if self.cfg.edge_policy.enabled
@@ -361,6 +361,19 @@ class _Tracker:
         if correcting or self._since_opt >= lc.optimize_every:
             self._reoptimize()
 
+    def _loop_target(self, j: int, i: int):
+        """The prepared submap around old keyframe j (in j's frame), or None if it has too few points."""
+        from .frontend.correspondences import prepare_target
+
+        n = self.cfg.loop_closure.submap_keyframes
+        key = (max(0, j - n), min(i, j + n + 1), j)
+        if key not in self._loop_targets:
+            pts = self._submap(range(key[0], key[1]), j)
+            # normals depend only on the normal_* settings, which every loop matcher shares
+            self._loop_targets[key] = prepare_target(pts, self.loop_matcher) \
+                if len(pts) >= self.cfg.preprocess.min_points else None
+        return self._loop_targets[key]
+
     def _reoptimize(self) -> None:
         t0 = time.perf_counter()
         try:
@@ -371,6 +384,7 @@ class _Tracker:
         for k, p in zip(res.keys, res.poses):
             self.graph.nodes[k] = p
         self._since_opt = 0
+        self._loop_targets.clear()
         self.stats.loop_optimizations += 1
         self._build_target()
         self.stats.timings["optimization"] += time.perf_counter() - t0
@@ -424,7 +438,9 @@ def _finish(tracker: _Tracker, config: PipelineConfig, source: str, t_start: flo
         res = optimize(tracker.graph, config.backend)
         removed = _remove_bad_loops(tracker, res, config)
         if removed:
-            res = optimize(tracker.graph, config.backend)
+            # from the optimum just found, where the removed loop closures had little weight left: the
+            # graduated steps (needed from the front-end estimate) would only wander off and back
+            res = optimize(tracker.graph, dataclasses.replace(config.backend, graduated=False), res.poses)
         kf_poses = res.poses
     except BackendError as exc:
         if not config.backend.fallback_to_initial:

@@ -151,3 +151,12 @@ def test_progress_bar_final_line_leaves_no_tail_of_the_previous_one():
         segment = segment.rstrip("\n")
         screen = segment + screen[len(segment):]
     assert screen.rstrip().endswith("done"), repr(screen)
+
+
+def test_demo_refuses_a_foreign_out_folder_before_any_work(tmp_path, capsys):
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me\n")
+    assert main(["demo", "--out", str(foreign), "--no-progress"]) == 2
+    _one_line_error(capsys, str(foreign), "not replacing it")
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]

@@ -65,8 +65,11 @@ def _is_indeterminant(exc: Exception) -> bool:
     return "ndetermina" in str(exc)
 
 
-def optimize(graph: PoseGraph, config: BackendConfig) -> OptimizeResult:
-    """Solve the graph with the configured optimiser; raises BackendError if it is indeterminant."""
+def optimize(graph: PoseGraph, config: BackendConfig, initial: np.ndarray | None = None) -> OptimizeResult:
+    """Solve the graph with the configured optimiser; raises BackendError if it is indeterminant.
+
+    ``initial`` (len(nodes), 3) in sorted key order replaces the nodes' poses as the starting point.
+    """
     import gtsam
 
     t0 = time.perf_counter()
@@ -74,6 +77,9 @@ def optimize(graph: PoseGraph, config: BackendConfig) -> OptimizeResult:
     fg, values, kinds = graph.to_gtsam("none" if gnc else config.kernel, config.kernel_constant,
                                        tuple(config.robust_edges))
     keys = tuple(sorted(graph.nodes))
+    if initial is not None:
+        for k, p in zip(keys, np.asarray(initial, dtype=float)):
+            values.update(k, gtsam.Pose2(*p))
     initial_error = fg.error(values)
     weights = None
     try:

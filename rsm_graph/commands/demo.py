@@ -87,7 +87,7 @@ def main(args) -> int:
     import numpy as np
 
     from .. import se2
-    from ..atomic import atomic_directory, write_text
+    from ..atomic import atomic_directory, check_replaceable, write_text
     from ..errors import InputError
     from ..io.occupancy import build_grid
     from ..io.plot import plot_trajectory_png
@@ -98,6 +98,7 @@ def main(args) -> int:
     from ..sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory, score_trajectory
     from ..sim.simulate import read_labels
 
+    check_replaceable(args.out)  # a bad --out fails now, not after the two pipeline runs
     log = Path(args.log)
     if not log.exists():
         raise InputError(log, f"demo log not found (regenerate it with: {REGENERATE})")

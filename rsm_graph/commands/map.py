@@ -1,8 +1,6 @@
 """`rsm-graph map`: occupancy grid (PGM + YAML for map_server) and a PNG from a log and any trajectory."""
 from __future__ import annotations
 
-import argparse
-
 from ._logargs import add_log_arguments, open_log, refuse_overwriting_inputs, skipped_note
 
 HELP = "build an occupancy grid (map.pgm + map.yaml) and map.png from a log and a TUM trajectory"
@@ -20,10 +18,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--tol", type=float, default=1e-3, metavar="S", help="stamp matching tolerance (s)")
     parser.add_argument("--scan-step", type=int, default=1, metavar="K", help="use every k-th matched scan")
     parser.add_argument("--beam-step", type=int, default=1, metavar="K", help="use every k-th beam")
-    parser.add_argument("--max-range", type=float, default=argparse.SUPPRESS, metavar="M",
+    parser.add_argument("--max-range", type=float, metavar="M",
                         help="clip beams to this range (m) (default: no clipping)")
-    # SUPPRESS keeps the help formatter from adding "(default: None)" after the default stated in words
-    parser.add_argument("--title", default=argparse.SUPPRESS, help="PNG title (default: the log's file name)")
+    parser.add_argument("--title", help="PNG title (default: the log's file name)")
 
 
 def main(args) -> int:
@@ -32,7 +29,7 @@ def main(args) -> int:
 
     import numpy as np
 
-    from ..atomic import atomic_directory
+    from ..atomic import atomic_directory, check_replaceable
     from ..errors import RsmError
     from ..io.mapfile import write_map
     from ..io.occupancy import build_grid
@@ -43,6 +40,7 @@ def main(args) -> int:
     if not args.resolution > 0 or args.scan_step < 1 or args.beam_step < 1 or not args.tol >= 0:
         raise RsmError("--resolution must be > 0, --tol >= 0, --scan-step and --beam-step >= 1")
     refuse_overwriting_inputs(args.out, args.log, args.trajectory)
+    check_replaceable(args.out)  # before the (long) pass over the log
     stamps, poses = read_tum(args.trajectory)
     reader = open_log(args)
     used_scans, used_poses, total = [], [], 0
@@ -56,11 +54,11 @@ def main(args) -> int:
         raise RsmError(f"no scan of {args.log} has a pose in {args.trajectory} within {args.tol:g} s "
                        f"(log stamps {reader.stats.format}; first trajectory stamp {stamps[0]!r})")
     grid = build_grid(np.array(used_poses), used_scans, resolution=args.resolution, frame=args.frame,
-                      scan_step=args.scan_step, beam_step=args.beam_step, max_range=getattr(args, "max_range", None))
+                      scan_step=args.scan_step, beam_step=args.beam_step, max_range=args.max_range)
     with atomic_directory(args.out) as tmp:
         write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
         plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={Path(args.trajectory).name: poses},
-                            title=getattr(args, "title", None) or Path(args.log).name)
+                            title=args.title or Path(args.log).name)
     h, w = grid.shape
     print(f"map {w}x{h} cells at {args.resolution:g} m from {len(used_scans)} of {total} scans "
           f"-> {args.out}/map.pgm, map.yaml, map.png")

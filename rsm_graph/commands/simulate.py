@@ -1,8 +1,6 @@
 """`rsm-graph simulate WORLD`: a simulated LiDAR log with ground truth, relations and mover labels."""
 from __future__ import annotations
 
-import argparse
-
 HELP = "simulate a robot with a 2D LiDAR in a world (CARMEN log + ground truth + relations + mover labels)"
 DESCRIPTION = (
     "Drive the world's route with a ray-cast 2D LiDAR and drifting wheel odometry among moving people, "
@@ -15,13 +13,12 @@ DESCRIPTION = (
 def add_arguments(parser) -> None:
     parser.add_argument("world", metavar="WORLD", help="built-in world name or world file (.yaml/.json)")
     parser.add_argument("--out", default=".", metavar="DIR", help="output folder")
-    # SUPPRESS: these defaults are stated in words; the help formatter would otherwise add "(default: None)"
-    parser.add_argument("--name", default=argparse.SUPPRESS,
+    parser.add_argument("--name",
                         help="output file stem, a plain name (default: the world's name)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (noise, odometry, crowd layout)")
     parser.add_argument("--config", default=None, metavar="FILE",
                         help="YAML with simulation settings (keys of SimConfig: lidar, motion, odometry, ...)")
-    parser.add_argument("--duration", type=float, default=argparse.SUPPRESS, metavar="S",
+    parser.add_argument("--duration", type=float, metavar="S",
                         help="stop after S seconds (default: the whole route)")
     parser.add_argument("--no-movers", action="store_true", help="a static world (no people, vehicles, doors)")
     parser.add_argument("--bag", choices=("sqlite3", "mcap"), default=None,
@@ -46,18 +43,17 @@ def main(args) -> int:
             if str(exc).startswith(f"{args.config}:"):  # load_yaml already named the file
                 raise
             raise ConfigError(f"{args.config}: {exc}") from None
-    duration = getattr(args, "duration", None)
-    if duration is not None:
-        if not duration > 0:
-            raise RsmError(f"--duration must be > 0, got {duration}")
-        config = replace(config, duration=duration)
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise RsmError(f"--duration must be > 0, got {args.duration}")
+        config = replace(config, duration=args.duration)
     if args.no_movers:
         config = replace(config, movers=False)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise RsmError(f"--out {args.out}: exists and is not a folder")
     world = load_world(args.world)
-    name = getattr(args, "name", None) or world.name
+    name = args.name or world.name
     if Path(name).name != name or name in (".", ".."):
         raise RsmError(f"--name {name!r}: must be a plain file stem (no folders); use --out for the folder")
     log, paths = simulate(world, config, seed=args.seed, out_dir=args.out, name=name)
