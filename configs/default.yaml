@@ -49,7 +49,7 @@ loop_closure:
   search_window_xy: 1.5
   max_search_radius: 10.0
   max_search_window_xy: 4.0
-  search_resolution: 0.1
+  search_resolution: 0.05
   search_window_theta: 20.0
   optimize_every: 50
   reoptimize_xy: 0.2

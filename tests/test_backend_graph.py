@@ -186,3 +186,18 @@ def test_graduated_kernel_closes_a_loop_that_starts_far_outside_the_kernel():
     stalled = np.abs(optimize(g, BackendConfig(graduated=False, **cfg)).poses - truth)[:, :2].max()
     closed = np.abs(optimize(g, BackendConfig(graduated=True, **cfg)).poses - truth)[:, :2].max()
     assert closed < 0.3 < stalled, (closed, stalled)
+
+
+def test_initial_values_replace_the_node_poses_as_the_starting_point():
+    g, truth = _loop_graph()
+    nodes_before = {k: p.copy() for k, p in g.nodes.items()}
+    cfg = BackendConfig(kernel="none", max_iterations=1)
+    solved = optimize(g, BackendConfig(kernel="none"))
+    # one iteration from the drifted nodes is not yet at the optimum; from the optimum it stays there
+    cold = optimize(g, cfg)
+    warm = optimize(g, cfg, solved.poses)
+    assert np.abs(cold.poses - solved.poses).max() > 1e-3
+    np.testing.assert_allclose(warm.poses, solved.poses, atol=1e-6)
+    assert warm.initial_error < cold.initial_error
+    for k, p in nodes_before.items():  # the graph's own initial estimate is untouched
+        np.testing.assert_array_equal(g.nodes[k], p)

@@ -31,7 +31,8 @@ class LoopClosureConfig:
         min=1, help="search for loop closures at every n-th keyframe"))
     max_candidates: int = field(default=2, metadata=dict(
         min=1, help="candidates verified per search (nearest first, mutually spaced), each independently "
-                    "against the current estimate"))
+                    "against the current estimate (all of them, even after one is accepted, unless tracking: a second "
+                    "loop closure to a different place guards against one wrong one)"))
     submap_keyframes: int = field(default=5, metadata=dict(
         min=0, help="keyframes on either side of the old keyframe merged into the loop target submap"))
     min_inlier_ratio: float = field(default=0.6, metadata=dict(
@@ -49,10 +50,9 @@ class LoopClosureConfig:
                             "travelled since the last accepted loop closure"))
     max_search_window_xy: float = field(default=4.0, metadata=dict(
         positive=True, help="metres: cap of the correlative search half-width, which grows likewise"))
-    search_resolution: float = field(default=0.1, metadata=dict(
-        positive=True, help="metres: cell of the loop-closure correlative search (its coarse level is 4 cells); "
-                            "the robust matcher refines the winners, so this sets the search's cost, not the "
-                            "loop closure's precision"))
+    search_resolution: float = field(default=0.05, metadata=dict(
+        positive=True, help="metres: cell of the loop-closure correlative search (its coarse level is 4 cells). "
+                            "Coarser is faster, but 0.1 let wrong loop closures through on FR079"))
     search_window_theta: float = field(default=20.0, metadata=dict(
         positive=True, help="degrees: half-width of the correlative search in heading"))
     optimize_every: int = field(default=50, metadata=dict(
