@@ -160,3 +160,18 @@ def test_demo_refuses_a_foreign_out_folder_before_any_work(tmp_path, capsys):
     assert main(["demo", "--out", str(foreign), "--no-progress"]) == 2
     _one_line_error(capsys, str(foreign), "not replacing it")
     assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
+
+
+def test_eval_and_compare_kernels_refuse_to_overwrite_their_inputs(tmp_path, capsys):
+    traj = tmp_path / "t.tum"
+    traj.write_text("0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n2 2 0 0 0 0 0 1\n")
+    before = traj.read_text()
+    assert main(["eval", str(traj), "--reference", str(traj), "--json", str(traj)]) == 2
+    assert "is an input" in capsys.readouterr().err and traj.read_text() == before
+    assert main(["eval", str(traj), "--reference", str(traj), "--delta", "0"]) == 2
+    assert "--delta must be at least 1" in capsys.readouterr().err
+    graph = tmp_path / "g.g2o"
+    graph.write_text("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n")
+    g_before = graph.read_text()
+    assert main(["compare-kernels", str(graph), "--kernels", "none", "--json", str(graph)]) == 2
+    assert "is an input" in capsys.readouterr().err and graph.read_text() == g_before

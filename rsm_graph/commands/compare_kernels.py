@@ -25,11 +25,12 @@ def add_arguments(parser) -> None:
                         help="wrong loop closures as a percentage of the real ones")
     amount.add_argument("--mix", metavar="MODE:N,...", help="several protocols at once, e.g. "
                         "random:1000,local-group:200 (counts are edges; N%% for percentages)")
-    parser.add_argument("--outlier-mode", choices=MODES, default="random")
+    parser.add_argument("--outlier-mode", choices=MODES, default="random",
+                        help="Sünderhauf & Protzel protocol for the injected loop closures")
     parser.add_argument("--group-size", type=int, default=10, metavar="K", help="edges per outlier group")
     parser.add_argument("--window", type=int, default=50, help="max |i - j| of local outliers (poses)")
     parser.add_argument("--kernels", default=",".join(DEFAULT_METHODS), help="comma-separated methods")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the outlier injection (same seed, same outliers)")
     parser.add_argument("--json", metavar="OUT.json", help="write the results as JSON")
     parser.add_argument("--plot", metavar="OUT.png", help="write a bar chart of ATE and time per method")
 
@@ -66,7 +67,11 @@ def main(args) -> int:
     from ..study.compare import compare, plot, table
     from ..study.ground_truth import read_ground_truth
     from ..study.solve import parse_method
+    from ._logargs import refuse_overwriting_inputs
 
+    for out in (args.json, args.plot):
+        if out:
+            refuse_overwriting_inputs(out, args.graph, args.ground_truth)
     try:
         methods = [parse_method(m) for m in args.kernels.split(",") if m.strip()]
     except ValueError as exc:

@@ -15,7 +15,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--relations", metavar="FILE", help="ground-truth relations (t1 t2 x y z roll pitch yaw)")
     parser.add_argument("--reference", metavar="REF.tum", help="reference trajectory for ATE and RPE")
     parser.add_argument("--tol", type=float, default=1e-3, help="stamp matching tolerance (s)")
-    parser.add_argument("--delta", type=int, default=1, help="RPE pose offset (poses)")
+    parser.add_argument("--delta", type=int, default=1, help="RPE pose offset (poses, >= 1)")
     parser.add_argument("--no-align", action="store_true", help="ATE without the SE(2) alignment")
     parser.add_argument("--json", metavar="OUT.json", help="also write the numbers as JSON")
 
@@ -38,7 +38,12 @@ def main(args) -> int:
     from ..errors import RsmError
     from ..io.tum import read_tum
     from ..metrics import associate, ate, relation_error, rpe
+    from ._logargs import refuse_overwriting_inputs
 
+    if args.delta < 1:
+        raise RsmError(f"--delta must be at least 1, got {args.delta}")
+    if args.json:
+        refuse_overwriting_inputs(args.json, args.trajectory, args.relations, args.reference)
     if not args.relations and not args.reference:
         raise RsmError("give --relations FILE and/or --reference REF.tum")
     if not args.tol >= 0:

@@ -10,10 +10,10 @@ DESCRIPTION = (
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("log", help="input log: CARMEN .clf/.log(.gz), ROS1 .bag, ROS2 bag folder or .mcap")
-    parser.add_argument("--config", default=None, help="YAML config (keys as in configs/default.yaml); "
+    parser.add_argument("log", metavar="LOG", help="input log: CARMEN .clf/.log(.gz), ROS1 .bag, ROS2 bag folder or .mcap")
+    parser.add_argument("--config", metavar="FILE", default=None, help="YAML config (keys as in configs/default.yaml); "
                                                        "omitted keys keep their defaults")
-    parser.add_argument("--out", default="rsm_out", help="output folder (replaced atomically)")
+    parser.add_argument("--out", metavar="DIR", default="rsm_out", help="output folder (replaced atomically)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -21,12 +21,14 @@ def main(args) -> int:
     import sys
     from pathlib import Path
 
+    from ..atomic import check_replaceable
     from ..errors import InputError
     from ..pipeline import load_config, run_pipeline, write_outputs
 
     if not Path(args.log).exists():
         raise InputError(args.log, "no such file or folder")
     config = load_config(args.config)
+    check_replaceable(args.out)  # fail now, not after minutes of matching
     result = run_pipeline(args.log, config, progress=not args.no_progress)
     out = write_outputs(result, args.out)
     r = result.report

@@ -10,7 +10,7 @@ DESCRIPTION = (
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("sweep", metavar="SWEEP.yaml")
+    parser.add_argument("sweep", metavar="SWEEP.yaml", help="the grid: graphs/logs, kernels, outlier levels, seeds")
     parser.add_argument("--scheduler", metavar="tcp://HOST:8786", help="existing Dask scheduler")
     parser.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
     parser.add_argument("--out", metavar="DIR", help="results folder (overrides 'output' in the file)")

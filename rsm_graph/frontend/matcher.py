@@ -25,6 +25,7 @@ from .result import MatchResult
 
 _DEFAULT = MatchConfig()
 _N_CANDIDATES = 3   # correlative winners refined locally when the search runs
+_REFINE_RATIO = 0.8  # ... if their correlative score is at least this fraction of the best one's
 
 
 def _guess_vector(initial_guess) -> np.ndarray:
@@ -323,5 +324,7 @@ def match_scans(source, target, initial_guess=None, config: MatchConfig | None =
 def _search(src, tgt: Target, guess, cfg: MatchConfig) -> tuple:
     from .correlative import correlative_search
 
-    return correlative_search(src, tgt.points, guess, cfg.search_window_xy, cfg.search_window_theta,
-                              cfg.search_resolution).candidates
+    res = correlative_search(src, tgt.points, guess, cfg.search_window_xy, cfg.search_window_theta,
+                             cfg.search_resolution, cache=True)
+    # a start scoring far below the winner's is not worth a robust refinement
+    return tuple(c for c, s in zip(res.candidates, res.candidate_scores) if s >= _REFINE_RATIO * res.score)

@@ -71,7 +71,12 @@ def load_sweep(path) -> tuple[SweepConfig, Path]:
     from .solve import parse_method
 
     path = Path(path)
-    cfg = from_dict(SweepConfig, load_yaml(path), where="")
+    try:
+        cfg = from_dict(SweepConfig, load_yaml(path), where="")
+    except ConfigError as exc:
+        if str(exc).startswith(str(path)):
+            raise
+        raise ConfigError(f"{path}: {exc}") from None
     base = path.parent.resolve()
 
     def rel(p):
