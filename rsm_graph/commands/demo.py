@@ -141,7 +141,8 @@ def main(args) -> int:
     if base is not None:
         scores["L2, no edge policy"] = score_trajectory(base[0], base[1], gt_stamps, gt, relations)
         trajectories["L2, no edge policy"] = base[1]
-    trajectories.update({"robust default": result.poses, "ground truth": gt})  # ground truth drawn on top
+    # the robust estimate is drawn last: where it agrees with the ground truth it must still be visible
+    trajectories = {"ground truth": gt, **trajectories, "robust default": result.poses}
 
     out = Path(args.out)
     # our own trajectory.png (ground truth and both estimates) replaces the run's
