@@ -54,6 +54,9 @@ class SensorConfig:
         positive=True, help="override the stored maximum range in metres (readings at/above it mean no return)"))
     laser_offset: tuple[float, float, float] | None = field(default=None, metadata=dict(
         help="override base_T_laser as [x m, y m, theta deg] (null: from the log, e.g. /tf_static)"))
+    check_stamps: bool = field(default=True, metadata=dict(
+        help="reject a log whose scan stamps repeat or go backwards; false for logs without a usable clock "
+             "(some SLAM-corrected CARMEN logs), which are then taken in file order"))
 
 
 @dataclass(frozen=True)
@@ -421,7 +424,7 @@ def run_pipeline(log_path, config: PipelineConfig | None = None, progress: bool 
     if progress:
         bar = Progress(count_scans(log_path, s.scan_topic) or None, label="rsm-graph run", unit="scans")
     scans = read_scans(log_path, scan_topic=s.scan_topic, odom_topic=s.odom_topic,
-                       beam_spacing_deg=s.beam_spacing_deg, range_max=s.range_max)
+                       beam_spacing_deg=s.beam_spacing_deg, range_max=s.range_max, check_stamps=s.check_stamps)
     return run_scans(scans, config, bar, source=str(log_path))
 
 
