@@ -10,6 +10,8 @@ Every function accepts a single pose (3,) or a stack (N, 3) and angles are alway
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _TWO_PI = 2.0 * np.pi
@@ -110,3 +112,39 @@ def from_pose2(p) -> np.ndarray:
 def interpolate(a, b, alpha: float) -> np.ndarray:
     """Pose at fraction ``alpha`` of the way from a to b (along the geodesic a ∘ Exp(α Log(a⁻¹ b)))."""
     return compose(a, exp(alpha * log(between(a, b))))
+
+
+# Single-pose fast paths in plain floats. The NumPy functions above handle stacks but cost ~100 µs per
+# call on one 3-vector; the matcher's Gauss-Newton loop and the odometry interpolation of every scan call
+# these thousands of times. Tests check they agree with the vectorised versions.
+
+def retract_one(pose, xi) -> np.ndarray:
+    """pose ∘ Exp(ξ) for one pose."""
+    w = float(xi[2])
+    if abs(w) < 1e-9:
+        a, b = 1.0 - w * w / 6.0, w / 2.0
+    else:
+        a, b = math.sin(w) / w, (1.0 - math.cos(w)) / w
+    dx, dy = a * xi[0] - b * xi[1], b * xi[0] + a * xi[1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    th = math.remainder(pose[2] + w, 2.0 * math.pi)
+    return np.array([pose[0] + c * dx - s * dy, pose[1] + s * dx + c * dy, th])
+
+
+def log_between_one(a, b) -> tuple[float, float, float]:
+    """Log(a⁻¹ ∘ b) for one pair of poses."""
+    ath = float(a[2])
+    c, s = math.cos(ath), math.sin(ath)
+    dx, dy = float(b[0]) - float(a[0]), float(b[1]) - float(a[1])
+    x, y = c * dx + s * dy, -s * dx + c * dy
+    w = math.remainder(float(b[2]) - ath, 2.0 * math.pi)
+    # V(w)⁻¹ (x, y) with V⁻¹ = [[h cot h, h], [−h, h cot h]], h = w / 2
+    h = 0.5 * w
+    k = 1.0 - w * w / 12.0 if abs(w) < 1e-9 else h * math.cos(h) / math.sin(h)
+    return k * x + h * y, -h * x + k * y, w
+
+
+def interpolate_one(a, b, alpha: float) -> np.ndarray:
+    """:func:`interpolate` for one pair of poses."""
+    vx, vy, w = log_between_one(a, b)
+    return retract_one(np.asarray(a, dtype=float), (alpha * vx, alpha * vy, alpha * w))

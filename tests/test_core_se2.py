@@ -71,3 +71,13 @@ def test_vectorised_matches_single():
     stacked = se2.compose(a, b)
     for i in range(10):
         np.testing.assert_allclose(stacked[i], se2.compose(a[i], b[i]), atol=1e-12)
+
+
+def test_single_pose_fast_paths_match_the_vectorised_ones():
+    for a, b, xi in zip(random_poses(20), random_poses(20), RNG.normal(size=(20, 3)) * [1, 1, 2]):
+        np.testing.assert_allclose(se2.retract_one(a, xi), se2.compose(a, se2.exp(xi)), atol=1e-12)
+        np.testing.assert_allclose(se2.log_between_one(a, b), se2.log(se2.between(a, b)), atol=1e-9)
+        for alpha in (0.0, 0.3, 1.0):
+            np.testing.assert_allclose(se2.interpolate_one(a, b, alpha), se2.interpolate(a, b, alpha), atol=1e-9)
+    np.testing.assert_allclose(se2.retract_one([1.0, 2.0, 0.5], [0.1, 0.0, 1e-12]),
+                               se2.compose([1.0, 2.0, 0.5], [0.1, 0.0, 1e-12]), atol=1e-12)

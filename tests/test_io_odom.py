@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rsm_graph.io._odom import OdomInterpolator, interpolate_scalar
+from rsm_graph.io._odom import OdomInterpolator
+from rsm_graph.se2 import interpolate_one
 from rsm_graph.se2 import interpolate
 
 
@@ -13,9 +14,9 @@ def test_scalar_interpolation_equals_se2_interpolate():
         a = rng.uniform(-5, 5, 3)
         b = a + rng.normal(0, [1.0, 1.0, 1.5])
         alpha = rng.uniform()
-        assert np.allclose(interpolate_scalar(a, b, alpha), interpolate(a, b, alpha), atol=1e-12)
+        assert np.allclose(interpolate_one(a, b, alpha), interpolate(a, b, alpha), atol=1e-12)
     # across the ±π seam the short way round is taken
-    p = interpolate_scalar([0, 0, 3.1], [0, 0, -3.1], 0.5)
+    p = interpolate_one([0, 0, 3.1], [0, 0, -3.1], 0.5)
     assert abs(abs(p[2]) - np.pi) < 1e-9
 
 

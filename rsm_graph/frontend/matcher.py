@@ -131,19 +131,6 @@ def _solve3(h, g, damp: float) -> np.ndarray | None:
     return xi if np.isfinite(xi).all() else None
 
 
-def _retract(pose, xi) -> np.ndarray:
-    """pose ∘ Exp(ξ) for one pose in scalar math (se2.compose/exp handle stacks and cost more here)."""
-    w = float(xi[2])
-    if abs(w) < 1e-9:
-        a, b = 1.0 - w * w / 6.0, w / 2.0
-    else:
-        a, b = math.sin(w) / w, (1.0 - math.cos(w)) / w
-    dx, dy = a * xi[0] - b * xi[1], b * xi[0] + a * xi[1]
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    th = math.remainder(pose[2] + w, 2.0 * math.pi)
-    return np.array([pose[0] + c * dx - s * dy, pose[1] + s * dx + c * dy, th])
-
-
 def _failed(pose, n, history, iterations, searched) -> MatchResult:
     return MatchResult(pose=se2.to_pose2(pose), covariance=UNINFORMATIVE.copy(), inlier_ratio=0.0,
                        condition_number=float("inf"), degenerate=True, weak_direction=None,
@@ -178,7 +165,7 @@ def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched
         if xi is None:
             return _failed(pose, len(source), history, it, searched)
         history.append(ev.cost)
-        pose = _retract(pose, xi)
+        pose = se2.retract_one(pose, xi)
         eta = len(ev.matched) / len(source)
         at_final_gate = gate <= cfg.min_correspondence_distance
         small = (np.hypot(xi[0], xi[1]) < cfg.tolerance_translation
@@ -217,7 +204,7 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
             # made before it still stands for weights, inliers and the covariance)
             xi = ev.step()
             if xi is not None:
-                pose = _retract(pose, xi)
+                pose = se2.retract_one(pose, xi)
     n = len(source)
     if np.count_nonzero(ev.w) < 3:
         return _failed(pose, n, history, iterations, searched)

@@ -9,10 +9,11 @@ most a few scans at the ends). Only a short window of recent samples is kept, so
 from __future__ import annotations
 
 import bisect
-import math
 from collections import deque
 
 import numpy as np
+
+from ..se2 import interpolate_one
 
 _WINDOW = 512  # odometry samples kept for scans whose stamps lag behind the odometry stream
 
@@ -38,7 +39,7 @@ class OdomInterpolator:
         t0, t1 = ts[k - 1], ts[k]
         if t == t1:
             return self._pose[k]
-        return interpolate_scalar(self._pose[k - 1], self._pose[k], (t - t0) / (t1 - t0))
+        return interpolate_one(self._pose[k - 1], self._pose[k], (t - t0) / (t1 - t0))
 
     def add_odom(self, t: float, pose) -> list:
         """Add a sample (stamps must not decrease; the caller checks). Returns released (item, pose)."""
@@ -66,29 +67,3 @@ class OdomInterpolator:
         out = [(item, self.pose_at(st) if self._t else None) for st, item in self._pending]
         self._pending.clear()
         return out
-
-
-def interpolate_scalar(a, b, alpha: float) -> np.ndarray:
-    """``se2.interpolate`` for one pair of poses in plain floats: a ∘ Exp(α · Log(a⁻¹ ∘ b)).
-
-    The NumPy version costs ~150 µs a call on 3-vectors, a third of a bag's reading time; this one ~5 µs.
-    A test checks the two agree.
-    """
-    ax, ay, ath = float(a[0]), float(a[1]), float(a[2])
-    c, s = math.cos(ath), math.sin(ath)
-    dx, dy = float(b[0]) - ax, float(b[1]) - ay
-    x, y = c * dx + s * dy, -s * dx + c * dy             # translation of a⁻¹ ∘ b
-    w = math.remainder(float(b[2]) - ath, 2 * math.pi)   # its rotation, wrapped
-    # Log: V(w)⁻¹ (x, y) with V⁻¹ = [[h cot h, h], [−h, h cot h]], h = w / 2
-    h = 0.5 * w
-    k = 1.0 - w * w / 12.0 if abs(w) < 1e-9 else h * math.cos(h) / math.sin(h)
-    vx, vy = k * x + h * y, -h * x + k * y
-    # Exp of α·(vx, vy, w)
-    vx, vy, w = alpha * vx, alpha * vy, alpha * w
-    if abs(w) < 1e-9:
-        so, co = 1.0 - w * w / 6.0, 0.5 * w
-    else:
-        so, co = math.sin(w) / w, (1.0 - math.cos(w)) / w
-    ex, ey = so * vx - co * vy, co * vx + so * vy
-    th = math.remainder(ath + w, 2 * math.pi)
-    return np.array([ax + c * ex - s * ey, ay + s * ex + c * ey, th])
