@@ -10,6 +10,8 @@ from rsm_graph import read_scans
 from rsm_graph.errors import InputError
 from rsm_graph.se2 import between, from_pose2
 
+from plain_rosbags import scan_stamps_and_odometry
+
 # FLASER lines per SLAM-corrected log (counted with awk), and the logs whose stamp fields carry no clock
 # (printed as 1.13486e+09 / 0 for every line): those parse only with check_stamps=False.
 CORRECTED = {
@@ -65,21 +67,7 @@ def test_mit_csail_carmen_and_bag_agree(shared_data):
 
 def _plain_rosbags_odometry(bag):
     """An independent reader: rosbags' deserializer, linear interpolation of x, y and unwrapped yaw."""
-    from rosbags.highlevel import AnyReader
-
-    scan_t, odom_t, odom = [], [], []
-    with AnyReader([bag]) as r:
-        conns = [c for c in r.connections if c.topic in ("/scan", "/odom")]
-        for c, _t, raw in r.messages(connections=conns):
-            m = r.deserialize(raw, c.msgtype)
-            t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-            if c.topic == "/scan":
-                scan_t.append(t)
-            else:
-                q = m.pose.pose.orientation
-                odom_t.append(t)
-                odom.append((m.pose.pose.position.x, m.pose.pose.position.y, 2 * math.atan2(q.z, q.w)))
-    st, ot, op = np.array(scan_t), np.array(odom_t), np.array(odom)
+    st, ot, op = scan_stamps_and_odometry(bag)
     yaw = np.unwrap(op[:, 2])
     return st, np.column_stack([np.interp(st, ot, op[:, 0]), np.interp(st, ot, op[:, 1]), np.interp(st, ot, yaw)])
 

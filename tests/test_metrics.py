@@ -11,6 +11,8 @@ from rsm_graph.errors import InputError
 from rsm_graph.io.relations import Relations, read_relations
 from rsm_graph.metrics import align_se2, associate, ate, nearest_index, relation_error, rpe
 
+from plain_rosbags import scan_stamps_and_odometry
+
 
 def _random_traj(n=50, seed=0):
     rng = np.random.default_rng(seed)
@@ -156,23 +158,7 @@ def test_associate():
 
 def _bag_odometry_at_scans(bag: Path):
     """Raw odometry interpolated to the /scan header stamps, read with plain rosbags (independent of B)."""
-    from rosbags.highlevel import AnyReader
-
-    scan_t, odom_t, odom = [], [], []
-    with AnyReader([bag]) as reader:
-        conns = [c for c in reader.connections if c.topic in ("/scan", "/odom")]
-        for c, _, raw in reader.messages(connections=conns):
-            m = reader.deserialize(raw, c.msgtype)
-            st = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-            if c.topic == "/scan":
-                scan_t.append(st)
-            else:
-                q = m.pose.pose.orientation
-                odom_t.append(st)
-                odom.append([m.pose.pose.position.x, m.pose.pose.position.y, 2 * np.arctan2(q.z, q.w)])
-    scan_t, odom_t, odom = np.array(scan_t), np.array(odom_t), np.array(odom)
-    order = np.argsort(odom_t)
-    odom_t, odom = odom_t[order], odom[order]
+    scan_t, odom_t, odom = scan_stamps_and_odometry(bag)
     k = np.clip(np.searchsorted(odom_t, scan_t), 1, len(odom_t) - 1)
     alpha = np.clip((scan_t - odom_t[k - 1]) / np.maximum(odom_t[k] - odom_t[k - 1], 1e-12), 0, 1)
     poses = np.array([se2.interpolate(odom[i - 1], odom[i], a) for i, a in zip(k, alpha)])
