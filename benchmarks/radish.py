@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/radish.py            # all three logs, every variant (long: minutes)
     .venv/bin/python benchmarks/radish.py --quick    # mit-csail only: full pipeline and odometry-only
 
-For each log: raw odometry (baseline, same run), the full pipeline (configs/default.yaml), odometry-only
-mode (loop closures off), kernels none / Huber / Tukey and the edge policy off. Errors are the relation
+For each log: raw odometry (baseline, same run), the full pipeline (configs/LOG.yaml: the defaults plus the
+log's sensor facts), odometry-only mode (loop closures off), kernels none / Huber / Tukey, the edge policy
+off, and full / odometry-only without de-skewing (the per-log sweep time set to 0). Errors are the relation
 metric of Kümmerle et al. 2009 (mean ± std of |translation| and |rotation| over all relations);
 "x real" is the log's duration divided by the pipeline's CPU time (one process, one core; the wall time
 is shown too and is larger when other jobs share the machine).
@@ -35,6 +36,9 @@ VARIANTS = {
     "kernel huber": {"backend": {"kernel": "huber"}},
     "kernel tukey": {"backend": {"kernel": "tukey"}},
     "edge policy off": {"edge_policy": {"enabled": False}},
+    # the per-log configs state the scanner's sweep time; these show what de-skewing contributes
+    "full, no deskew": {"sensor": {"scan_duration": 0.0}},
+    "odom-only, no deskew": {"loop_closure": {"enabled": False}, "sensor": {"scan_duration": 0.0}},
 }
 
 
@@ -67,7 +71,7 @@ def main(argv=None) -> int:
     data = shared_data() / "radish"
     logs = ["mit-csail"] if args.quick else args.logs.split(",")
     variants = ["full", "odometry-only"] if args.quick else args.variants.split(",")
-    header = (f"{'log':10s} {'variant':16s} {'trans m':>16s} {'rot deg':>14s} {'loops':>5s} {'wall s':>7s} "
+    header = (f"{'log':10s} {'variant':20s} {'trans m':>16s} {'rot deg':>14s} {'loops':>5s} {'wall s':>7s} "
               f"{'cpu s':>7s} {'x real':>6s}  vs bar")
     print(header)
     for name in logs:
@@ -78,7 +82,7 @@ def main(argv=None) -> int:
         st, od = raw_odometry(log, base)
         e = relation_error(st, od, rel)
         (po, kum, carto) = PUBLISHED[name]
-        print(f"{name:10s} {'raw odometry':16s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
+        print(f"{name:10s} {'raw odometry':20s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
               f"{e.rot_std_deg:5.3f} {'':>5s} {'':>7s} {'':>7s} {'':>6s}  published {po[0]} m / {po[1]}°")
         todo = [(v, VARIANTS[v]) for v in variants]
         if args.beam_spacing and base.sensor.beam_spacing_deg is not None:
@@ -90,11 +94,12 @@ def main(argv=None) -> int:
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             e = relation_error(res.stamps, res.poses, rel)
             dur = res.report["duration_s"]
-            bar = kum if label == "odometry-only" else carto[0]
-            vs = f"{e.trans_mean / bar:5.2f}x {'Kümmerle SM' if label == 'odometry-only' else 'Cartographer'}"
-            if label != "odometry-only":
+            open_loop = label.startswith("odom")
+            bar = kum if open_loop else carto[0]
+            vs = f"{e.trans_mean / bar:5.2f}x {'Kümmerle SM' if open_loop else 'Cartographer'}"
+            if not open_loop:
                 vs += f", rot {e.rot_mean_deg / carto[1]:4.2f}x"
-            print(f"{name:10s} {label:16s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
+            print(f"{name:10s} {label:20s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
                   f"{e.rot_std_deg:5.3f} {res.report['loop_closures']['kept']:5d} {wall:7.1f} {cpu:7.1f} {dur / cpu:6.1f}  {vs}"
                   f"{'' if e.n_missing == 0 else f'  ({e.n_missing} relations missing)'}", flush=True)
     return 0

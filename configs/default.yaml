@@ -1,13 +1,14 @@
 # rsm-graph default pipeline configuration (the same values as the built-in defaults).
 # Every key is optional: a config file only needs the keys it changes. Full reference: README.md.
-# Per-log files (configs/LOG.yaml, read by benchmarks/radish.py) may state sensor facts only; none is
-# needed for the three radish bags (FR079's laser offset comes from /tf_static).
+# Per-log files (configs/LOG.yaml, read by benchmarks/radish.py) may state sensor facts only: the three
+# radish bags' files state the sweep time their bags do not record (FR079's laser offset comes from /tf_static).
 sensor:
   scan_topic: null        # bag topic / CARMEN laser message (null: automatic)
   odom_topic: null
   beam_spacing_deg: null  # null: as stored in the log
   range_max: null         # null: as stored in the log
   laser_offset: null      # [x m, y m, theta deg] base_T_laser; null: from the log (/tf_static)
+  scan_duration: null     # seconds from first to last beam (de-skewing); null: as recorded (ROS time_increment), else 0
 preprocess:
   min_range: 0.0
   max_range: null

@@ -54,6 +54,11 @@ class SensorConfig:
         positive=True, help="override the stored maximum range in metres (readings at/above it mean no return)"))
     laser_offset: tuple[float, float, float] | None = field(default=None, metadata=dict(
         help="override base_T_laser as [x m, y m, theta deg] (null: from the log, e.g. /tf_static)"))
+    scan_duration: float | None = field(default=None, metadata=dict(
+        min=0.0, help="seconds from a scan's first to its last beam; scans with a duration > 0 are de-skewed "
+                      "with the laser's velocity (wheel odometry, else the front end's last motion); null: as "
+                      "the log records it (ROS time_increment; CARMEN logs and many old bags record none); "
+                      "0: no de-skewing"))
     check_stamps: bool = field(default=True, metadata=dict(
         help="reject a log whose scan stamps repeat or go backwards; false for logs without a usable clock "
              "(some SLAM-corrected CARMEN logs), which are then taken in file order"))
@@ -168,11 +173,13 @@ class _Tracker:
     # -- per scan ---------------------------------------------------------------------------------
     def add_scan(self, scan) -> None:
         t0 = time.perf_counter()
-        pts = voxel_downsample(scan_points(scan, self.cfg.preprocess), self.cfg.preprocess.voxel)
         odom = None
         if scan.odom is not None:
             odom = se2.compose(se2.from_pose2(scan.odom), self.laser_offset
                                if self.laser_offset is not None else se2.from_pose2(scan.laser_offset))
+        duration = scan.duration if self.cfg.sensor.scan_duration is None else self.cfg.sensor.scan_duration
+        velocity = self._velocity(float(scan.stamp), odom) if duration > 0 else None
+        pts = voxel_downsample(scan_points(scan, self.cfg.preprocess, velocity, duration), self.cfg.preprocess.voxel)
         n = len(self.stamps)
         self.stamps.append(float(scan.stamp))
         self.scan_odom.append(odom)
@@ -216,6 +223,20 @@ class _Tracker:
             self.scan_rel.append(rel)
             if decision is not None:
                 self.stats.nonkeyframe_actions[decision.action] += 1
+
+    def _velocity(self, stamp: float, odom) -> np.ndarray | None:
+        """The laser's velocity (vx, vy, ω; laser frame, per second) over the interval ending at this scan:
+        from wheel odometry when it covers the interval, else the front end's motion between the last two
+        scans (constant velocity); None across gaps of a second or more, where neither says much."""
+        if odom is not None and self.prev_odom is not None and self.stamps:
+            dt = stamp - self.stamps[-1]
+            return np.array(se2.log_between_one(self.prev_odom, odom)) / dt if 0 < dt < 1.0 else None
+        recent = [(t, None if rel is None else se2.compose(self.est[k], rel)) for t, k, rel in self.recent]
+        if len(recent) == 2 and recent[0][1] is not None and recent[1][1] is not None:
+            dt = recent[1][0] - recent[0][0]
+            if 0 < dt < 1.0 and stamp - recent[1][0] < 1.0:
+                return np.array(se2.log_between_one(recent[0][1], recent[1][1])) / dt
+        return None
 
     def _guesses(self, stamp, odom, rel_odom) -> list:
         """Initial guesses of kf_T_scan, best first: the previous scan's pose plus the odometry increment

@@ -20,7 +20,8 @@ def _quat(yaw):
 
 
 def write_ros2_bag(path: Path, scans_topics=("/scan",), odom=True, mcap=False, static=True,
-                   scan_stamps=(1.05, 1.25, 1.45), odom_stamps=(1.0, 1.1, 1.2, 1.3, 1.4, 1.5)):
+                   scan_stamps=(1.05, 1.25, 1.45), odom_stamps=(1.0, 1.1, 1.2, 1.3, 1.4, 1.5),
+                   time_increment=0.0):
     """A tiny ROS2 bag: LaserScans (5 beams), odometry moving along x and turning, and /tf_static
     base_link → mount (x=0.1, yaw=π/2) → laser (x=0.05)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -66,11 +67,18 @@ def write_ros2_bag(path: Path, scans_topics=("/scan",), odom=True, mcap=False, s
                 for c in scan_c:
                     m = T["sensor_msgs/msg/LaserScan"](
                         header=hdr(t, "laser"), angle_min=-1.0, angle_max=1.0, angle_increment=0.5,
-                        time_increment=0.0, scan_time=0.1, range_min=0.2, range_max=10.0,
+                        time_increment=time_increment, scan_time=0.1, range_min=0.2, range_max=10.0,
                         ranges=np.array([1.0, 0.1, 10.0, np.nan, 3.0], dtype=np.float32),
                         intensities=np.array([], dtype=np.float32))
                     w.write(c, ns, ts.serialize_cdr(m, "sensor_msgs/msg/LaserScan"))
     return path
+
+
+def test_sweep_duration_comes_from_time_increment(tmp_path):
+    timed = list(read_scans(write_ros2_bag(tmp_path / "t", time_increment=0.0025)))
+    untimed = list(read_scans(write_ros2_bag(tmp_path / "u")))
+    assert [s.duration for s in timed] == pytest.approx([0.01] * 3)  # 5 beams: 4 increments
+    assert [s.duration for s in untimed] == [0.0] * 3
 
 
 @pytest.mark.parametrize("mcap", [False, True])
@@ -145,7 +153,7 @@ def test_fast_ros1_decoder_equals_rosbags_deserializer(shared_data, bag, limit):
                 fast, ref = rosbag.decode_laserscan_ros1(raw), rosbag.decode_laserscan_msg(msg)
                 assert fast["stamp"] == ref["stamp"] and fast["frame"] == ref["frame"]
                 assert np.array_equal(fast["ranges"], ref["ranges"])
-                for k in ("angle_min", "angle_increment", "range_min", "range_max"):
+                for k in ("angle_min", "angle_increment", "time_increment", "range_min", "range_max"):
                     assert fast[k] == ref[k]
             else:
                 assert rosbag.decode_odometry_ros1(raw) == rosbag.decode_odometry_msg(msg)

@@ -46,7 +46,7 @@ def _ros1_header(raw, off=0):
 
 def decode_laserscan_ros1(raw) -> dict:
     stamp, frame, off = _ros1_header(raw)
-    amin, amax, inc, _ti, _st, rmin, rmax = _SCAN7.unpack_from(raw, off)
+    amin, amax, inc, ti, _st, rmin, rmax = _SCAN7.unpack_from(raw, off)
     off += 28
     (n,) = _U32.unpack_from(raw, off)
     ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=off + 4)
@@ -54,7 +54,7 @@ def decode_laserscan_ros1(raw) -> dict:
     (m,) = _U32.unpack_from(raw, off)
     inten = np.frombuffer(raw, dtype="<f4", count=m, offset=off + 4) if m else None
     return dict(stamp=stamp, frame=frame, angle_min=amin, angle_max=amax, angle_increment=inc,
-                range_min=rmin, range_max=rmax, ranges=ranges, intensities=inten)
+                time_increment=ti, range_min=rmin, range_max=rmax, ranges=ranges, intensities=inten)
 
 
 def decode_odometry_ros1(raw) -> tuple[float, str, tuple]:
@@ -78,7 +78,8 @@ def _stamp(header) -> float:
 def decode_laserscan_msg(msg) -> dict:
     inten = np.asarray(msg.intensities, dtype=float)
     return dict(stamp=_stamp(msg.header), frame=msg.header.frame_id, angle_min=msg.angle_min,
-                angle_max=msg.angle_max, angle_increment=msg.angle_increment, range_min=msg.range_min,
+                angle_max=msg.angle_max, angle_increment=msg.angle_increment,
+                time_increment=msg.time_increment, range_min=msg.range_min,
                 range_max=msg.range_max, ranges=np.asarray(msg.ranges), intensities=inten if inten.size else None)
 
 
@@ -312,5 +313,6 @@ def _scan_from(item, spacing, range_max, odom) -> Scan:
         inten = None
     return make_scan(d["stamp"], ranges, d["angle_min"], inc, d["range_min"],
                      d["range_max"] if range_max is None else range_max, odom=odom, laser_offset=offset,
-                     intensities=inten, index=index)
+                     intensities=inten, index=index,
+                     duration=float(d.get("time_increment", 0.0)) * max(ranges.shape[0] - 1, 0))
 

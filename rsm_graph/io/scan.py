@@ -34,6 +34,8 @@ class Scan:
     log_pose: gtsam.Pose2 | None = None
     #: where the scan came from: line number (text logs) or message index (bags)
     index: int = -1
+    #: seconds from the first to the last beam when the log records it (ROS ``time_increment``), else 0
+    duration: float = 0.0
 
     def points(self) -> np.ndarray:
         """(k, 2) laser-frame points of the valid beams."""
@@ -70,7 +72,7 @@ def beam_angles(n: int, angle_min: float, increment: float) -> np.ndarray:
 
 def make_scan(stamp: float, ranges, angle_min: float, increment: float, range_min: float,
               range_max: float, odom=None, laser_offset=None, intensities=None, log_pose=None,
-              index: int = -1) -> Scan:
+              index: int = -1, duration: float = 0.0) -> Scan:
     """Build a Scan from raw fields (poses as (x, y, θ) tuples, Pose2 or None)."""
     from ..se2 import to_pose2
 
@@ -85,7 +87,8 @@ def make_scan(stamp: float, ranges, angle_min: float, increment: float, range_mi
                 valid=valid, odom=None if odom is None else to_pose2(odom),
                 laser_offset=IDENTITY if laser_offset is None else to_pose2(laser_offset),
                 range_min=float(range_min), range_max=float(range_max), intensities=intensities,
-                log_pose=None if log_pose is None else to_pose2(log_pose), index=index)
+                log_pose=None if log_pose is None else to_pose2(log_pose), index=index,
+                duration=float(duration) if np.isfinite(duration) and duration > 0 else 0.0)
 
 
 def with_odom(scan: Scan, pose) -> Scan:
