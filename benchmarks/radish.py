@@ -37,8 +37,8 @@ VARIANTS = {
     "kernel tukey": {"backend": {"kernel": "tukey"}},
     "edge policy off": {"edge_policy": {"enabled": False}},
     # the per-log configs state the scanner's sweep time; these show what de-skewing contributes
-    "full, no deskew": {"sensor": {"scan_duration": 0.0}},
-    "odom-only, no deskew": {"loop_closure": {"enabled": False}, "sensor": {"scan_duration": 0.0}},
+    "full no-deskew": {"sensor": {"scan_duration": 0.0}},
+    "odom-only no-deskew": {"loop_closure": {"enabled": False}, "sensor": {"scan_duration": 0.0}},
 }
 
 
