@@ -2,11 +2,15 @@
 
     .venv/bin/python benchmarks/frontend.py            # the full run (the numbers in the closing note)
     .venv/bin/python benchmarks/frontend.py --quick    # a short smoke run
+    .venv/bin/python benchmarks/frontend.py --only 2 --kernels l2 --pairs 61,91 --diagnose   # single pairs
+    .venv/bin/python benchmarks/frontend.py --only 25 --set final_kernel=none   # check a constant everywhere
 
 Sections (the issue's "must show" list): 1 seed scene, 2 ray-cast pairs with movers and large initial
-errors (per kernel and per case), 3 corridor degeneracy, 4 NEES on static pairs, 5 real scans
+errors (per kernel and per case) and 2b a held-out set (disjoint seeds, sensor varied per pair) for the
+default config and the l2 baseline, 3 corridor degeneracy, 4 NEES on static pairs, 5 real scans
 (radish-corrected keyframes, consecutive and 5 apart), 6 speed against Open3D's registration_icp.
-Medians everywhere; ratios against a baseline measured in the same run.
+Medians everywhere; ratios against a baseline measured in the same run. A constant is kept only if
+it helps section 2 without hurting 2b or 5, and 6 stays >= 1.
 """
 from __future__ import annotations
 
@@ -26,6 +30,24 @@ from rsm_graph.frontend.matcher import match_scans  # noqa: E402
 from rsm_graph.sim.scenes import scene_pair, seed_scene  # noqa: E402
 
 KERNELS = ("l2", "huber", "tukey", "cauchy", "geman_mcclure", "em")
+GRADUATED = "cauchy+gm"   # the graduated-robustness option: cauchy, then a geman_mcclure final stage
+
+
+def kernel_config(name: str, **kw) -> MatchConfig:
+    """One kernel alone (no final stage), so each row measures that kernel, or the graduated option."""
+    if name == GRADUATED:
+        return MatchConfig(kernel="cauchy", final_kernel="geman_mcclure", **kw)
+    return MatchConfig(kernel=name, final_kernel="none", **kw)
+
+
+def default_label() -> str:
+    """The row that is the default config (MatchConfig(), after any --set)."""
+    cfg = MatchConfig()
+    if cfg.final_kernel in ("none", cfg.kernel) or cfg.kernel == "em":
+        return cfg.kernel
+    if (cfg.kernel, cfg.final_kernel) == ("cauchy", "geman_mcclure"):
+        return GRADUATED
+    raise SystemExit(f"no benchmark row for the default {cfg.kernel} -> {cfg.final_kernel}")
 SUCCESS_T, SUCCESS_R = 0.05, np.deg2rad(1.0)
 
 
@@ -45,9 +67,9 @@ def seed_section():
     print("\n## 1. Seed scene (true motion 12 deg, (0.35, -0.10), noise 0.02)")
     s = seed_scene()
     print(f"{'kernel':<15}{'metric':<16}{'trans err (cm)':>15}{'rot err (deg)':>15}{'iters':>7}")
-    for kernel in KERNELS:
+    for kernel in KERNELS + (GRADUATED,):
         for metric in ("point_to_point", "point_to_line"):
-            r = match_scans(s.source, s.target, None, MatchConfig(kernel=kernel, metric=metric))
+            r = match_scans(s.source, s.target, None, kernel_config(kernel, metric=metric))
             t, a = errors(s.true_pose, r.pose_vector())
             print(f"{kernel:<15}{metric:<16}{100 * t:>15.3f}{np.rad2deg(a):>15.4f}{r.iterations:>7}")
     r = match_scans(s.source, s.target)
@@ -56,15 +78,28 @@ def seed_section():
 
 
 # --------------------------------------------------------------------------- 2. robustness pairs
-def make_cases(n_pairs: int, seed: int = 7):
-    """Rooms and warehouses, movers 0-40 %, initial errors up to 30 deg / 1 m (random direction)."""
+def make_cases(n_pairs: int, seed: int = 7, scene_seed: int = 10_000, vary: bool = False, sensors=None):
+    """Rooms and warehouses, movers 0-40 %, initial errors up to 30 deg / 1 m (random direction).
+
+    ``vary`` also draws the sensor per pair (noise, beam count, field of view, max range, dropout)
+    from ranges around the main set's fixed values: the held-out set, whose scene seeds
+    (``scene_seed``) and case seed are disjoint from the main set's; each pair's sensor is appended to
+    ``sensors`` (a list) if given."""
     rng = np.random.default_rng(seed)
     cases = []
     kinds = ("room", "warehouse")
     for i in range(n_pairs):
         kind = kinds[i % 2]
         mf = float(rng.uniform(0.0, 0.4))
-        pair = scene_pair(kind, 10_000 + i, mf)
+        sensor = {}
+        if vary:
+            sensor = dict(noise=float(rng.uniform(0.003, 0.03)), beams=int(rng.choice([181, 271, 361, 541, 721])),
+                          fov=float(np.deg2rad(rng.choice([180.0, 240.0, 270.0, 360.0]))),
+                          max_range=float(rng.choice([8.0, 12.0, 20.0, 30.0])),
+                          dropout=float(rng.uniform(0.0, 0.1)))
+        pair = scene_pair(kind, scene_seed + i, mf, **sensor)
+        if sensors is not None:
+            sensors.append(sensor)
         level = float(rng.uniform(0.0, 1.0))
         d = rng.normal(size=2)
         d /= np.linalg.norm(d)
@@ -78,8 +113,9 @@ def _bin(x, edges):
     return int(np.searchsorted(edges, x, side="right") - 1)
 
 
-def robustness_section(cases, kernels=KERNELS):
-    print(f"\n## 2. Ray-cast pairs: {len(cases)} pairs, movers 0-40 %, initial error up to 30 deg / 1 m")
+def robustness_section(cases, kernels=KERNELS, title=None):
+    """Success table per kernel; returns {kernel: per-pair success (bool array)}."""
+    print(title or f"\n## 2. Ray-cast pairs: {len(cases)} pairs, movers 0-40 %, initial error up to 30 deg / 1 m")
     print("success = < 5 cm and < 1 deg; case bins by mover share and by initial error (share of 30 deg / 1 m);")
     print("degen = share flagged degenerate (warehouse lanes); ok|!deg = success among the pairs not flagged")
     mover_edges, init_edges = [0, 0.1, 0.2, 0.3, 0.41], [0, 0.34, 0.67, 1.01]
@@ -90,9 +126,9 @@ def robustness_section(cases, kernels=KERNELS):
     print(header)
     results = {}
     for kernel in kernels:
-        cfg = MatchConfig(kernel=kernel)
+        cfg = kernel_config(kernel)
         ok, kind_i, mv_b, in_b, ms, deg = [], [], [], [], [], []
-        for pair, guess, level in cases:
+        for _, pair, guess, level in cases:
             r, dt = timed_match(pair.source, pair.target, guess, cfg)
             t, a = errors(pair.true_pose, r.pose_vector())
             ok.append(t < SUCCESS_T and a < SUCCESS_R)
@@ -109,10 +145,98 @@ def robustness_section(cases, kernels=KERNELS):
         row += "".join(f"{100 * c:>8.1f}%" for c in cells[3:7]) + "".join(f"{100 * c:>9.1f}%" for c in cells[7:])
         row += f"{100 * deg.mean():>6.1f}%{100 * ok[~deg].mean():>7.1f}%"
         print(row + f"{median(ms):>8.2f}")
-        results[kernel] = float(ok.mean())
-    best = max(results, key=results.get)
-    print(f"best kernel: {best} ({100 * results[best]:.1f} %); default config kernel: {MatchConfig().kernel}")
+        results[kernel] = ok
+    rate = {k: float(v.mean()) for k, v in results.items()}
+    best = max(rate, key=rate.get)
+    default = default_label()
+    summary = f"best: {best} ({100 * rate[best]:.1f} %, {np.count_nonzero(~results[best])} failures of {len(cases)})"
+    if default in results:
+        summary += (f"; default config = {default}: {100 * rate[default]:.1f} % "
+                    f"({np.count_nonzero(~results[default])} failures)")
+    print(summary + f"; {GRADUATED} = cauchy then a geman_mcclure final stage, other rows one kernel alone")
     return results
+
+
+def heldout_section(n: int):
+    """The same protocol on pairs the matcher's constants were never chosen on: disjoint scene and case
+    seeds, and a sensor drawn per pair (noise 3-30 mm, 181-721 beams, 180-360 deg, 8-30 m, 0-10 % dropout)."""
+    sensors: list = []
+    cases = indexed(make_cases(n, seed=1007, scene_seed=60_000, vary=True, sensors=sensors))
+    title = (f"\n## 2b. Held-out ray-cast pairs: {len(cases)} pairs, seeds disjoint from section 2, sensor varied "
+             f"per pair; default config and the l2 baseline only")
+    default = default_label()
+    res = robustness_section(cases, tuple(dict.fromkeys(("l2", default, GRADUATED))), title)
+    print(f"held-out: default ({default}) {100 * res[default].mean():.1f} %, {GRADUATED} "
+          f"{100 * res[GRADUATED].mean():.1f} %, l2 {100 * res['l2'].mean():.1f} %")
+    # short ranges in 20-40 m warehouses leave two parallel rack faces (or almost nothing) in view
+    rng_m = np.array([sn["max_range"] for sn in sensors])
+    print("default by max range: " + ", ".join(
+        f"{r:g} m {100 * res[default][rng_m == r].mean():.1f} % ({np.count_nonzero(~res[default][rng_m == r])}"
+        f"/{np.count_nonzero(rng_m == r)} failed)" for r in np.unique(rng_m)))
+    return cases, res
+
+
+def indexed(cases, only=None):
+    """(index, pair, guess, level) rows, optionally only the listed indices (to rerun single pairs)."""
+    rows = list(enumerate(cases))
+    if only is not None:
+        rows = [rows[i] for i in only]
+    return [(i, *c) for i, c in rows]
+
+
+def _objective(pose, source, target, sigma, cfg):
+    """Our robust objective at ``pose`` with a common scale: sum of rho(r / sigma) over every source
+    point under the final stage's kernel, residuals capped at the final gate (unmatched points count as
+    at the gate)."""
+    from rsm_graph.frontend import kernels
+    from rsm_graph.frontend.matcher import _Evaluation
+
+    gate = cfg.min_correspondence_distance
+    ev = _Evaluation(pose, source, target, gate, cfg, None, (None, 0.8))
+    m = np.full(len(source), gate)
+    m[ev.matched] = np.minimum(ev.m / np.sqrt(ev.d), gate)
+    kernel = cfg.final_kernel if cfg.final_kernel != "none" else cfg.kernel
+    kernel = "cauchy" if kernel == "em" else kernel
+    return float(np.sum(kernels.rho(kernel, m / sigma, kernels.DEFAULT_K[kernel])))
+
+
+def diagnose(cases, ok):
+    """Dump every failed pair of the default config and say what kind of failure it is.
+
+    "from truth" is our refinement started at the true pose. If it succeeds and scores better than our
+    answer under our own objective, the optimiser missed a better basin (search / candidate selection);
+    if our answer scores better, or the refinement from the truth itself drifts off, the objective
+    prefers a wrong pose (model: mover bias or aliasing)."""
+    from rsm_graph.frontend.correspondences import prepare_target, thin_along_scan
+    from rsm_graph.frontend.matcher import refine
+
+    cfg = MatchConfig()
+    print("\nfailures of the default config (J = sum rho(r/sigma) of the final kernel, sigma = the smaller final "
+          "sigma; from truth = refinement started at the truth):")
+    print(f"{'pair':>5} {'kind':<10}{'mv':>5}{'N':>5}{'init cm/deg':>13}{'ours cm/deg':>13}{'eta':>6}"
+          f"{'from truth':>12}{'J(truth)':>10}{'J(fr.tr.)':>10}{'J(ours)':>10}  verdict")
+    for (i, pair, guess, _), good in zip(cases, ok):
+        if good:
+            continue
+        tgt = prepare_target(pair.target, cfg)
+        r = match_scans(pair.source, tgt, guess, cfg)
+        rt = refine(pair.source, tgt, pair.true_pose, cfg, keep=thin_along_scan(pair.source, cfg.source_spacing))
+        (it, ia), (ft, fa), (tt, ta) = (errors(pair.true_pose, p) for p in
+                                        (guess, r.pose_vector(), rt.pose_vector()))
+        sigma = min(r.sigma, rt.sigma)
+        jt, jr, jo = (_objective(p, pair.source, tgt, sigma, cfg) for p in
+                      (pair.true_pose, rt.pose_vector(), r.pose_vector()))
+        if not np.isfinite([jt, jr, jo]).all():
+            verdict = "no usable overlap (too few matched points even at the truth)"
+        elif tt < SUCCESS_T and ta < SUCCESS_R:
+            verdict = ("optimiser: the truth's basin scores better, not found" if jr < jo else
+                       "model: our wrong pose scores better than the truth's basin (aliasing / movers)")
+        else:
+            verdict = "model: the objective's minimum near the truth is itself off (mover bias / degenerate)"
+        print(f"{i:>5} {pair.kind:<10}{pair.mover_fraction:>5.2f}{len(pair.source):>5}"
+              f"{100 * it:>7.0f}/{np.rad2deg(ia):<5.1f}{100 * ft:>7.1f}/{np.rad2deg(fa):<5.2f}"
+              f"{r.inlier_ratio:>6.2f}{100 * tt:>6.1f}/{np.rad2deg(ta):<5.2f}"
+              f"{jt:>10.1f}{jr:>10.1f}{jo:>10.1f}  {verdict}; true {np.round(pair.true_pose, 3)}")
 
 
 # ------------------------------------------------------------------------------- 3. degeneracy
@@ -237,8 +361,8 @@ def real_section(quick: bool, kernels=()):
                 for _, frames in logs:
                     chain = [np.zeros(3)]
                     if gap == 5:
-                        _real_pairs(frames, 1, MatchConfig(kernel=kernel), chain)
-                    te, re_, _, _ = _real_pairs(frames, gap, MatchConfig(kernel=kernel), chain)
+                        _real_pairs(frames, 1, kernel_config(kernel), chain)
+                    te, re_, _, _ = _real_pairs(frames, gap, kernel_config(kernel), chain)
                     te_all += te
                     re_all += re_
                     per_log.append(median(te))
@@ -295,25 +419,71 @@ def speed_section(cases):
           f"CPU (>= 1 means ours is not slower)")
 
 
+def _override_defaults(items):
+    """Rebind this module's MatchConfig and match_scans so every section uses the overridden defaults."""
+    import yaml
+
+    from rsm_graph.config import from_dict, to_dict
+
+    base_cls, base_match = MatchConfig, match_scans
+    over = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        over[key] = yaml.safe_load(value)
+    default = from_dict(base_cls, {**to_dict(base_cls()), **over}, where="--set")
+    print(f"defaults overridden: {over}")
+
+    def config(**kw):
+        return from_dict(base_cls, {**to_dict(default), **kw}, where="--set") if kw else default
+
+    def match(source, target, initial_guess=None, config_=None, *args, **kw):
+        return base_match(source, target, initial_guess, config_ or default, *args, **kw)
+
+    globals().update(MatchConfig=config, match_scans=match)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a short run (fewer pairs, fewer logs)")
     ap.add_argument("--only", default="123456", help="sections to run, e.g. 25")
     ap.add_argument("--real-kernels", action="store_true",
                     help="section 5 also compares every kernel on the real logs (about 6x longer)")
+    ap.add_argument("--pairs", type=lambda t: [int(x) for x in t.split(",")],
+                    help="section 2: run only these pair indices of the 510, e.g. 61,91")
+    ap.add_argument("--kernels", help="section 2: comma-separated kernels (default: all; --quick: three); "
+                                      f"the default config and {GRADUATED} always run")
+    ap.add_argument("--diagnose", action="store_true",
+                    help="section 2: dump every failure of the default config (truth vs answer under our objective)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a MatchConfig default in every section (YAML value), e.g. final_kernel=none: "
+                         "how a constant is checked on the held-out set and the real pairs, not only on section 2")
     ns = ap.parse_args(argv)
+    if ns.set:
+        _override_defaults(ns.set)
     n_pairs = 60 if ns.quick else 510
     cases = make_cases(n_pairs) if set(ns.only) & {"2", "6"} else []
     if "1" in ns.only:
         seed_section()
     if "2" in ns.only:
-        robustness_section(cases, ("huber", "tukey", "em") if ns.quick else KERNELS)
+        kernels = (tuple(ns.kernels.split(",")) if ns.kernels else
+                   ("huber", "tukey", "em") if ns.quick else KERNELS)
+        for must in (default_label(), GRADUATED):
+            if must not in kernels:
+                kernels += (must,)
+        rows = indexed(cases, ns.pairs)
+        res = robustness_section(rows, kernels)
+        if ns.diagnose:
+            diagnose(rows, res[default_label()])
+        if ns.pairs is None:
+            held, hres = heldout_section(60 if ns.quick else 400)
+            if ns.diagnose:
+                diagnose(held, hres[default_label()])
     if "3" in ns.only:
         degeneracy_section(20 if ns.quick else 100)
     if "4" in ns.only:
         nees_section(30 if ns.quick else 200)
     if "5" in ns.only:
-        real_section(ns.quick, KERNELS if ns.real_kernels else ())
+        real_section(ns.quick, KERNELS + (GRADUATED,) if ns.real_kernels else (GRADUATED,))
     if "6" in ns.only:
         speed_section(cases[: 40 if ns.quick else 200])
     return 0

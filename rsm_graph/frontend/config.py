@@ -34,6 +34,12 @@ class PersistenceConfig:
 class MatchConfig:
     kernel: Kernel = field(default="cauchy", metadata=dict(
         help="robust kernel for IRLS weights w = psi(s)/s; 'em' = Gaussian+uniform mixture responsibilities"))
+    final_kernel: Literal["none", "tukey", "cauchy", "geman_mcclure"] = field(
+        default="none", metadata=dict(
+            help="graduated robustness: once the iterations with 'kernel' converge, continue from there with "
+                 "this redescending kernel (its own 95%-efficiency constant); 'kernel' finds the basin, the "
+                 "final kernel stops the movers' pull. none = one stage (also ignored for em). geman_mcclure "
+                 "helps synthetic scan pairs with many movers but not the real logs' pipeline, hence off"))
     metric: Literal["point_to_point", "point_to_line"] = field(default="point_to_line", metadata=dict(
         help="residual: point-to-line uses target normals (falls back to point-to-point where none fit)"))
     scale: Literal["mad", "fixed"] = field(default="mad", metadata=dict(

@@ -5,7 +5,14 @@
         ─► residual rows (point-to-line / point-to-point) ─► scale σ̂ (MAD or EM)
         ─► weights w = ψ(s)/s (or EM responsibilities) × prior ─► solve JᵀWJ ξ = −JᵀWr
         ─► T ← T ∘ Exp(ξ)   (the increment is composed on the right of the *current* estimate)
+    ──► [optional graduated robustness: the same loop again from there with a redescending final_kernel]
     ──► final evaluation at the solution: inliers, covariance (calibrated), conditioning, degeneracy.
+
+Why a second stage can help: Cauchy still gives far residuals some weight, which widens the basin from a
+poor guess, but the same tail lets a large moving body pull the converged pose by centimetres; the
+Geman–McClure weight falls as 1/s⁴ instead of 1/s², so once the pose is in the basin movers stop pulling.
+It is off by default: on the real logs' pipeline it does not help (benchmarks/frontend.py section 2 and
+the note in MatchConfig.final_kernel).
 """
 from __future__ import annotations
 
@@ -143,28 +150,59 @@ def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched
     """The local IRLS Gauss–Newton loop from ``pose0`` and the final evaluation at its solution.
 
     ``keep`` (indices) restricts the iterations to a thinned source; the final evaluation (weights,
-    inliers, covariance) always uses every source point.
+    inliers, covariance) always uses every source point. With a ``final_kernel``, a second IRLS stage
+    continues from the first stage's solution at its final gate (graduated robustness); the result
+    (weights, covariance) is that of the final stage.
     """
     full_source, full_prior = source, prior
     if keep is not None:
         source = source[keep]
         prior = None if prior is None else prior[keep]
-    pose = np.asarray(pose0, dtype=float).copy()
-    gate = cfg.max_correspondence_distance
-    history: list[float] = []
-    em_state = (None, 0.8)   # EM starts from the MAD scale and an 80 % inlier prior
-    converged = False
+    # EM starts from the MAD scale and an 80 % inlier prior
+    state = _Loop(np.asarray(pose0, dtype=float).copy(), cfg.max_correspondence_distance, (None, 0.8))
+    stages = [cfg]
+    if cfg.final_kernel not in ("none", cfg.kernel) and cfg.kernel != "em":
+        stages.append(replace(cfg, kernel=cfg.final_kernel, k=None))
+    for stage in stages:
+        if not _iterate(state, source, target, stage, prior):
+            return _failed(state.pose, len(full_source), state.history, state.iterations, searched)
+    cfg = stages[-1]
+    if state.last is not None and keep is None:
+        # the last evaluation is (to tolerance) at the solution and covers every point
+        return _finish(state.pose, source, target, state.gate, cfg, prior, state.em_state, state.history,
+                       state.iterations, True, searched, state.last)
+    return _finish(state.pose, full_source, target, state.gate, cfg, full_prior, state.em_state, state.history,
+                   state.iterations, state.converged, searched, polish=keep is not None)
+
+
+class _Loop:
+    """State carried through the IRLS stages of one refinement."""
+
+    def __init__(self, pose, gate, em_state):
+        self.pose, self.gate, self.em_state = pose, gate, em_state
+        self.history: list[float] = []
+        self.iterations = 0
+        self.converged = False
+        self.last: _Evaluation | None = None   # an evaluation at the solution usable by _finish as is
+        self.reuse: Correspondences | None = None   # pairs still valid at ``pose`` (the last step was tiny)
+
+
+def _iterate(state: _Loop, source, target: Target, cfg: MatchConfig, prior) -> bool:
+    """One IRLS stage from ``state`` (updated in place); False if the rows stop determining a step."""
     prev_cost = prev_eta = None
     reach = float(np.sqrt(np.max(np.einsum("ij,ij->i", source, source))))
-    reuse = None
-    it = 0
-    for it in range(1, cfg.max_iterations + 1):
-        ev = _Evaluation(pose, source, target, gate, cfg, prior, em_state, reuse)
-        em_state = ev.em_state
+    reuse = state.reuse
+    state.converged, state.last = False, None
+    pose, gate = state.pose, state.gate
+    for _ in range(cfg.max_iterations):
+        state.iterations += 1
+        ev = _Evaluation(pose, source, target, gate, cfg, prior, state.em_state, reuse)
+        state.em_state = ev.em_state
         xi = ev.step()
         if xi is None:
-            return _failed(pose, len(source), history, it, searched)
-        history.append(ev.cost)
+            state.pose, state.gate = pose, gate
+            return False
+        state.history.append(ev.cost)
         pose = se2.retract_one(pose, xi)
         eta = len(ev.matched) / len(source)
         at_final_gate = gate <= cfg.min_correspondence_distance
@@ -173,23 +211,21 @@ def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched
         flat = (prev_cost is not None and prev_cost > 0
                 and abs(prev_cost - ev.cost) / prev_cost < cfg.tolerance_cost
                 and abs(eta - prev_eta) < 1e-3)
+        # no point moved by more than |v| + |ω|·reach: tiny steps keep the correspondences (a k-d tree
+        # query is the costliest part of an iteration, and near convergence it returns the same pairs)
+        moved_by = float(np.hypot(xi[0], xi[1]) + abs(xi[2]) * reach)
+        reuse = ev.corr if moved_by < cfg.reuse_distance and cfg.keep_ratio == 1.0 else None
         if at_final_gate and (small or flat):
-            converged = True
-            if small and cfg.keep_ratio == 1.0 and keep is None:
-                # the last evaluation is (to tolerance) at the solution and covers every point
-                return _finish(pose, source, target, gate, cfg, prior, em_state, history, it, True,
-                               searched, ev)
+            state.converged = True
+            if small and cfg.keep_ratio == 1.0:
+                state.last = ev
             break
         prev_cost, prev_eta = ev.cost, eta
         # anneal, and shrink at once to a few robust sigmas when the fit is already good (good guesses
         # then converge in a handful of iterations; poor ones keep the wide gate while sigma is large)
         gate = max(cfg.min_correspondence_distance, min(gate * cfg.anneal, cfg.gate_sigmas * ev.sigma))
-        # no point moved by more than |v| + |ω|·reach: tiny steps keep the correspondences (a k-d tree
-        # query is the costliest part of an iteration, and near convergence it returns the same pairs)
-        moved_by = float(np.hypot(xi[0], xi[1]) + abs(xi[2]) * reach)
-        reuse = ev.corr if moved_by < cfg.reuse_distance and cfg.keep_ratio == 1.0 else None
-    return _finish(pose, full_source, target, gate, cfg, full_prior, em_state, history, it, converged,
-                   searched, polish=keep is not None)
+    state.pose, state.gate, state.reuse = pose, gate, reuse
+    return True
 
 
 def _finish(pose, source, target, gate, cfg, prior, em_state, history, iterations, converged, searched,
