@@ -163,6 +163,7 @@ class _Tracker:
         # prepared loop targets by keyframe range: consecutive searches keep finding the same old
         # places, and a target only changes when an optimisation moves the keyframes
         self._loop_targets: dict[tuple[int, int, int], object] = {}
+        self._failed: dict[int, float] = {}  # old keyframe → path length when its verification failed
         off = config.sensor.laser_offset
         self.laser_offset = None if off is None else np.array([off[0], off[1], np.radians(off[2])])
         lc = config.loop_closure
@@ -342,8 +343,10 @@ class _Tracker:
         travelled = np.array(self.travelled)
         anchor = travelled[self.last_loop_kf] if self.last_loop_kf >= 0 else 0.0
         radius, window = loop_closure.search_extent(travelled[i] - anchor, lc)
+        here = travelled[i]
+        self._failed = {j: at for j, at in self._failed.items() if here - at < lc.retry_after}
         cands = loop_closure.candidates(i, poses, travelled, lc, spacing=max(1, lc.submap_keyframes),
-                                        radius=radius)
+                                        radius=radius, set_aside=self._failed)
         if not cands:
             return
         source = self._submap(range(max(0, i - self.cfg.submap.keyframes + 1), i + 1), i)
@@ -370,6 +373,7 @@ class _Tracker:
                 reason = verdict.reason.split(":")[0].split(" ")[0] if verdict.reason else "rejected"
                 key = {"Mahalanobis": "gate", "inlier": "inlier_ratio"}.get(reason, verdict.reason)
                 self.stats.loops_rejected[key] = self.stats.loops_rejected.get(key, 0) + 1
+                self._failed[j] = float(travelled[i])
                 continue
             self.stats.loops_accepted += 1
             self.graph.add_edge(j, i, se2.from_pose2(match.pose), verdict.covariance, "loop")

@@ -41,6 +41,32 @@ def test_candidates_are_nearest_first_and_spaced():
     assert min(abs(a - b) for a in c for b in c if a != b) >= 5
 
 
+def test_candidates_set_aside_skip_failed_places_and_move_on_to_the_next_nearest():
+    poses, travelled = _circle(n=400)
+    cfg = LoopClosureConfig(search_radius=2.0, min_travel=10.0, max_candidates=2)
+    first = candidates(399, poses, travelled, cfg, spacing=5)
+    again = candidates(399, poses, travelled, cfg, spacing=5, set_aside=set(first))
+    assert len(again) == 2 and not set(again) & set(first)
+    # a whole neighbourhood (``spacing`` keyframes) of a failed candidate is set aside, not only itself
+    assert min(abs(a - b) for a in again for b in first) >= 5
+    d = lambda js: [np.hypot(*(poses[j, :2] - poses[399, :2])) for j in js]  # noqa: E731
+    assert min(d(again)) >= max(d(first)) - 1e-9  # the next-nearest places, not arbitrary ones
+
+
+def test_tracker_sets_failed_loop_candidates_aside_for_retry_after_metres(monkeypatch):
+    """The pipeline remembers failed candidates and forgets them after ``retry_after`` metres of path."""
+    import rsm_graph.pipeline as P
+    from rsm_graph.pipeline import load_config
+
+    tracker = P._Tracker(load_config(overrides={"loop_closure": {"retry_after": 3.0}}))
+    seen = []
+    monkeypatch.setattr(P.loop_closure, "candidates", lambda *a, **k: seen.append(dict(k["set_aside"])) or [])
+    monkeypatch.setattr(P.loop_closure, "search_extent", lambda *a: (4.0, 1.5))
+    tracker.est = [np.zeros(3)] * 40
+    tracker.travelled = [0.3 * n for n in range(40)]
+    tracker._failed = {3: 8.0, 7: 10.5}  # failed when the path was 8.0 m and 10.5 m long
+    tracker._close_loops(39)             # here, 11.7 m: 3 failed 3.7 m ago and is a candidate again
+    assert seen == [{7: 10.5}]
 def _match(pose, cov=np.diag([1e-4, 1e-4, 1e-5]), inlier=0.9, converged=True, degenerate=False):
     import gtsam
 

@@ -55,6 +55,10 @@ class LoopClosureConfig:
                             "Coarser is faster, but 0.1 let wrong loop closures through on FR079"))
     search_window_theta: float = field(default=20.0, metadata=dict(
         positive=True, help="degrees: half-width of the correlative search in heading"))
+    retry_after: float = field(default=3.0, metadata=dict(
+        min=0.0, help="metres of path before an old keyframe whose verification failed is a candidate again; "
+                      "meanwhile the search moves on to the next-nearest places (after drift the nearest "
+                      "place in the estimate is often not the one the robot is at); 0: always nearest first"))
     optimize_every: int = field(default=50, metadata=dict(
         min=1, help="re-optimise the graph after this many accepted loop closures"))
     reoptimize_xy: float = field(default=0.2, metadata=dict(
@@ -82,11 +86,12 @@ def search_extent(unanchored: float, config: LoopClosureConfig) -> tuple[float, 
 
 
 def candidates(i: int, poses: np.ndarray, travelled: np.ndarray, config: LoopClosureConfig,
-               spacing: int = 1, radius: float | None = None) -> list[int]:
+               spacing: int = 1, radius: float | None = None, set_aside=()) -> list[int]:
     """Old keyframe indices to try for keyframe ``i`` (nearest first, at least ``spacing`` apart).
 
     ``poses`` (K, 3) current estimates, ``travelled`` (K,) cumulative path length at each keyframe;
-    ``radius`` overrides ``config.search_radius`` (see :func:`search_extent`).
+    ``radius`` overrides ``config.search_radius`` (see :func:`search_extent`). Old keyframes closer than
+    ``spacing`` to one in ``set_aside`` (candidates that failed verification a moment ago) are skipped.
     """
     radius = config.search_radius if radius is None else radius
     old = np.nonzero(travelled[: i + 1] <= travelled[i] - config.min_travel)[0]
@@ -95,8 +100,11 @@ def candidates(i: int, poses: np.ndarray, travelled: np.ndarray, config: LoopClo
     d = np.hypot(*(poses[old, :2] - poses[i, :2]).T)
     near = old[d <= radius]
     order = near[np.argsort(d[d <= radius], kind="stable")]
+    aside = np.asarray(sorted(set_aside), dtype=int)
     chosen: list[int] = []
     for j in order:
+        if len(aside) and np.min(np.abs(aside - int(j))) < spacing:
+            continue
         if all(abs(int(j) - c) >= spacing for c in chosen):
             chosen.append(int(j))
         if len(chosen) == config.max_candidates:
