@@ -76,6 +76,15 @@ def test_bad_arguments_are_one_line_errors(files, capsys, args, needle):
     assert needle in err and "\n" not in err
 
 
+def test_ground_truth_for_another_graph_names_the_file(files, tmp_path, capsys):
+    other = tmp_path / "other.tum"
+    other.write_text("".join(f"{1000 + k} {k} 0 0 0 0 0 1\n" for k in range(5)))
+    assert main(["compare-kernels", str(files / "g.g2o"), "--ground-truth", str(other)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"error: {other}: only 0 of the" in err  # the message names the ground-truth file first
+    assert "ids 1000–1004" in err and "\n" not in err
+
+
 def test_entry_point_subprocess(files):
     exe = Path(sys.executable).with_name("rsm-graph")
     bad = files / "bad.g2o"

@@ -81,6 +81,13 @@ def main(args) -> int:
     specs = specs_from_args(args)
     graph = read_graph(args.graph)
     truth = read_ground_truth(args.ground_truth) if args.ground_truth else None
+    if truth is not None:
+        ids = graph.node_ids()
+        covered = sum(i in truth for i in ids)
+        if covered < 2:
+            have = f"ids {min(truth)}–{max(truth)}" if truth else "no poses"
+            raise RsmError(f"{args.ground_truth}: only {covered} of the {len(ids)} vertex ids of {args.graph} "
+                           f"have a ground-truth pose here (this file has {have}); is it the right file?")
     try:
         report = compare(graph, methods, truth=truth, specs=specs, seed=args.seed,
                          on_result=lambda r: print(f"  done {r['kernel']}: ATE {r['ate_m']:.4f} m in "
