@@ -5,17 +5,20 @@
         ─► residual rows (point-to-line / point-to-point) ─► scale σ̂ (MAD or EM)
         ─► weights w = ψ(s)/s (or EM responsibilities) × prior ─► solve JᵀWJ ξ = −JᵀWr
         ─► T ← T ∘ Exp(ξ)   (the increment is composed on the right of the *current* estimate)
-    ──► [optional graduated robustness: the same loop again from there with a redescending final_kernel]
+    ──► [optional graduated robustness on the selected solution: the same loop again with a redescending
+         final_kernel, kept only if the median residual drops beyond its sampling noise and min_sigma]
     ──► final evaluation at the solution: inliers, covariance (calibrated), conditioning, degeneracy.
 
 Why a second stage can help: Cauchy still gives far residuals some weight, which widens the basin from a
 poor guess, but the same tail lets a large moving body pull the converged pose by centimetres; the
 Geman–McClure weight falls as 1/s⁴ instead of 1/s², so once the pose is in the basin movers stop pulling.
-It is off by default: on the real logs' pipeline it does not help (benchmarks/frontend.py section 2 and
-the note in MatchConfig.final_kernel).
+Kept unconditionally it hurts the real logs' pipeline (it also re-weights good fits, trading efficiency for
+nothing); gated by the median-residual test it is close to neutral there, but still off by default (the
+note in MatchConfig.final_kernel).
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 
@@ -81,6 +84,12 @@ class _Evaluation:
             m = np.sqrt(np.bincount(self.rows.point, weights=self.r * self.r, minlength=n))[corr.src]
             d = np.bincount(self.rows.point, minlength=n)[corr.src]
         self.m, self.d = m, d
+        self.residuals = m / np.sqrt(d)   # per matched point and row dimension
+        self.pose, self.line_only = pose, line_only
+        self._weigh(cfg, prior, em_state, gate)
+
+    def _weigh(self, cfg: MatchConfig, prior, em_state, gate) -> None:
+        m, d = self.m, self.d
         if cfg.kernel == "em":
             sigma2, pi = em_state
             if sigma2 is None:   # first iteration: start EM from the robust scale
@@ -97,11 +106,17 @@ class _Evaluation:
             c = cfg.k if cfg.k is not None else kernels.DEFAULT_K[cfg.kernel]
             w_pt = kernels.weight(cfg.kernel, m / self.sigma, c)
         if prior is not None:
-            w_pt = w_pt * prior[corr.src]
+            w_pt = w_pt * prior[self.matched]
         self.matched_weights = w_pt
-        self.w = w_pt if line_only else self.point_weights[self.rows.point]
+        self.w = w_pt if self.line_only else self.point_weights[self.rows.point]
         self.cost = float(np.sum(self.w * self.r * self.r))
         self.h = None   # JᵀWJ, set by step() (the final evaluation reuses it)
+
+    def reweighted(self, cfg: MatchConfig, prior) -> "_Evaluation":
+        """The same correspondences and rows weighted by ``cfg``'s kernel (not em)."""
+        ev = copy.copy(self)
+        ev._weigh(cfg, prior, self.em_state, None)
+        return ev
 
     def step(self) -> np.ndarray | None:
         """Gauss–Newton increment ξ (x, y, θ), or None if the rows cannot determine one."""
@@ -146,33 +161,87 @@ def _failed(pose, n, history, iterations, searched) -> MatchResult:
 
 
 def refine(source, target: Target, pose0, cfg: MatchConfig, prior=None, searched=False,
-           keep=None) -> MatchResult:
+           keep=None, graduate=True) -> MatchResult:
     """The local IRLS Gauss–Newton loop from ``pose0`` and the final evaluation at its solution.
 
     ``keep`` (indices) restricts the iterations to a thinned source; the final evaluation (weights,
-    inliers, covariance) always uses every source point. With a ``final_kernel``, a second IRLS stage
-    continues from the first stage's solution at its final gate (graduated robustness); the result
-    (weights, covariance) is that of the final stage.
+    inliers, covariance) always uses every source point. ``graduate``: then apply the config's
+    final_kernel stage (see :func:`_graduate`).
     """
-    full_source, full_prior = source, prior
-    if keep is not None:
-        source = source[keep]
-        prior = None if prior is None else prior[keep]
-    # EM starts from the MAD scale and an 80 % inlier prior
+    result, state = _refine(source, target, pose0, cfg, prior, searched, keep)
+    return _graduate(result, state, source, target, cfg, prior, keep) if graduate else result
+
+
+def _refine(source, target, pose0, cfg, prior, searched, keep):
+    """:func:`refine` without the final stage; also returns the loop state it ended in."""
     state = _Loop(np.asarray(pose0, dtype=float).copy(), cfg.max_correspondence_distance, (None, 0.8))
-    stages = [cfg]
-    if cfg.final_kernel not in ("none", cfg.kernel) and cfg.kernel != "em":
-        stages.append(replace(cfg, kernel=cfg.final_kernel, k=None))
-    for stage in stages:
-        if not _iterate(state, source, target, stage, prior):
-            return _failed(state.pose, len(full_source), state.history, state.iterations, searched)
-    cfg = stages[-1]
+    return _run(state, source, target, cfg, prior, searched, keep), state
+
+
+def _subset(source, prior, keep):
+    if keep is None:
+        return source, prior
+    return source[keep], None if prior is None else prior[keep]
+
+
+def _run(state: _Loop, source, target, cfg, prior, searched, keep) -> MatchResult:
+    """One IRLS stage from ``state`` on the (thinned) source, then the final evaluation on every point."""
+    sub, sub_prior = _subset(source, prior, keep)
+    if not _iterate(state, sub, target, cfg, sub_prior):
+        return _failed(state.pose, len(source), state.history, state.iterations, searched)
+    return _conclude(state, source, target, cfg, prior, searched, keep)
+
+
+def _conclude(state: _Loop, source, target, cfg, prior, searched, keep) -> MatchResult:
     if state.last is not None and keep is None:
         # the last evaluation is (to tolerance) at the solution and covers every point
         return _finish(state.pose, source, target, state.gate, cfg, prior, state.em_state, state.history,
                        state.iterations, True, searched, state.last)
-    return _finish(state.pose, full_source, target, state.gate, cfg, full_prior, state.em_state, state.history,
+    return _finish(state.pose, source, target, state.gate, cfg, prior, state.em_state, state.history,
                    state.iterations, state.converged, searched, polish=keep is not None)
+
+
+def _graduate(result: MatchResult, first: _Loop, source, target, cfg: MatchConfig, prior, keep) -> MatchResult:
+    """Graduated robustness: continue from the first stage's last evaluation with the redescending
+    final_kernel, and keep that stage's solution only if it fits clearly tighter (:func:`_fits_tighter`).
+    Applied once, to the selected solution, so the global search's other candidates do not pay for it."""
+    ev = first.final
+    if (cfg.final_kernel in ("none", cfg.kernel) or cfg.kernel == "em" or result.residuals is None
+            or ev is None):
+        return result
+    final_cfg = replace(cfg, kernel=cfg.final_kernel, k=None)
+    sub, sub_prior = _subset(source, prior, keep)
+    # the first iteration re-weights the first stage's last evaluation (same pairs and rows, one tiny
+    # step before its solution), so a good fit that the final kernel leaves alone costs no extra query
+    state = _Loop(ev.pose, first.gate, first.em_state)
+    state.history, state.iterations = list(first.history), first.iterations
+    if not (_iterate(state, sub, target, final_cfg, sub_prior, ev.reweighted(final_cfg, sub_prior))
+            and _fits_tighter(state.final.residuals, ev.residuals, cfg.final_accept_z, cfg.min_sigma)):
+        return result
+    return _conclude(state, source, target, final_cfg, prior, result.searched, keep)
+
+
+# relative standard error of the sample median of n half-normal values is 1.1664 / sqrt(n)
+# (1 / (2 f(m) sqrt(n)) / m at the median m = 0.6745 sigma); a difference of two such medians: sqrt(2) times that
+_MEDIAN_DIFF_SE = np.sqrt(2.0) * 1.1664
+
+
+def _fits_tighter(second: np.ndarray, first: np.ndarray, z: float, floor: float) -> bool:
+    """Does the final stage's pose explain the data clearly better than the first stage's? Judged by the
+    median absolute residual (per row dimension) of the matched points at the final gate, which does not
+    depend on the kernel: a redescending kernel that escaped a mover-inflated fit lowers it a lot, one that merely
+    re-weighted the inliers of a good fit moves it by sampling noise (then the first stage's more
+    efficient estimate stands). "A lot" = more than z standard errors of a difference of two medians
+    (conservative: both medians come from nearly the same points, so their difference varies less) and
+    more than ``floor`` (min_sigma) in metres: below the scale floor residual differences are not
+    resolved (near-identical real scans fit to a millimetre either way; a relative drop there says
+    nothing about movers)."""
+    if z < 0:
+        return True
+    if first.size == 0 or second.size == 0:
+        return False
+    m1, m2 = float(np.median(first)), float(np.median(second))
+    return bool(m1 - m2 > max(floor, z * _MEDIAN_DIFF_SE / np.sqrt(first.size) * m1))
 
 
 class _Loop:
@@ -184,11 +253,14 @@ class _Loop:
         self.iterations = 0
         self.converged = False
         self.last: _Evaluation | None = None   # an evaluation at the solution usable by _finish as is
+        self.final: _Evaluation | None = None  # the stage's last evaluation (at most one small step away)
         self.reuse: Correspondences | None = None   # pairs still valid at ``pose`` (the last step was tiny)
 
 
-def _iterate(state: _Loop, source, target: Target, cfg: MatchConfig, prior) -> bool:
-    """One IRLS stage from ``state`` (updated in place); False if the rows stop determining a step."""
+def _iterate(state: _Loop, source, target: Target, cfg: MatchConfig, prior,
+             start: _Evaluation | None = None) -> bool:
+    """One IRLS stage from ``state`` (updated in place); False if the rows stop determining a step.
+    ``start``: an evaluation at ``state.pose`` to use for the first iteration."""
     prev_cost = prev_eta = None
     reach = float(np.sqrt(np.max(np.einsum("ij,ij->i", source, source))))
     reuse = state.reuse
@@ -196,7 +268,9 @@ def _iterate(state: _Loop, source, target: Target, cfg: MatchConfig, prior) -> b
     pose, gate = state.pose, state.gate
     for _ in range(cfg.max_iterations):
         state.iterations += 1
-        ev = _Evaluation(pose, source, target, gate, cfg, prior, state.em_state, reuse)
+        ev = start or _Evaluation(pose, source, target, gate, cfg, prior, state.em_state, reuse)
+        start = None
+        state.final = ev
         state.em_state = ev.em_state
         xi = ev.step()
         if xi is None:
@@ -336,12 +410,13 @@ def match_scans(source, target, initial_guess=None, config: MatchConfig | None =
     if mode not in ("auto", "always", "never"):
         raise ValueError(f"initial_search: expected auto, always or never, got {mode!r}")
     keep = thin_along_scan(src, cfg.source_spacing)
-    candidates = [] if mode == "always" else [refine(src, tgt, guess, cfg, prior, keep=keep)]
-    if mode == "never" or (mode == "auto" and _trusted(candidates[0], guess, cfg)):
-        return candidates[0]
-    for start in _search(src, tgt, guess, cfg)[:_N_CANDIDATES]:
-        candidates.append(refine(src, tgt, start, cfg, prior, searched=True, keep=keep))
-    return _best(candidates, cfg, keep)
+    runs = [] if mode == "always" else [_refine(src, tgt, guess, cfg, prior, False, keep)]
+    if not (mode == "never" or (mode == "auto" and _trusted(runs[0][0], guess, cfg))):
+        for start in _search(src, tgt, guess, cfg)[:_N_CANDIDATES]:
+            runs.append(_refine(src, tgt, start, cfg, prior, True, keep))
+    best = _best([r for r, _ in runs], cfg, keep)
+    state = next(st for r, st in runs if r is best)
+    return _graduate(best, state, src, tgt, cfg, prior, keep)
 
 
 def _search(src, tgt: Target, guess, cfg: MatchConfig) -> tuple:
