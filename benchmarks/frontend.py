@@ -15,6 +15,7 @@ it helps section 2 without hurting 2b or 5, and 6 stays >= 1.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -374,7 +375,9 @@ def real_section(quick: bool, kernels=()):
 
 # ------------------------------------------------------------------------------------ 6. speed
 def speed_section(cases):
-    print(f"\n## 6. Speed on {len(cases)} pairs with a good guess (<= 10 cm / 2 deg): ours vs Open3D")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else "all"
+    print(f"\n## 6. Speed on {len(cases)} pairs with a good guess (<= 10 cm / 2 deg): ours vs Open3D "
+          f"(process on {cores} core(s))")
     try:
         import open3d as o3d
     except ImportError as exc:   # not installed, or its system libraries (libusb-1.0) are missing
@@ -458,6 +461,9 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a MatchConfig default in every section (YAML value), e.g. final_kernel=none: "
                          "how a constant is checked on the held-out set and the real pairs, not only on section 2")
+    ap.add_argument("--all-cores", action="store_true",
+                    help="section 6: let Open3D use every core (default: the process is pinned to one core, the "
+                         "same resources as our single-threaded matcher; Open3D ignores OMP_NUM_THREADS)")
     ns = ap.parse_args(argv)
     if ns.set:
         _override_defaults(ns.set)
@@ -486,6 +492,8 @@ def main(argv=None) -> int:
     if "5" in ns.only:
         real_section(ns.quick, KERNELS + (GRADUATED,) if ns.real_kernels else (GRADUATED,))
     if "6" in ns.only:
+        if not ns.all_cores and hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         speed_section(cases[: 40 if ns.quick else 200])
     return 0
 
