@@ -42,8 +42,8 @@ def deskew(points: np.ndarray, times: np.ndarray, velocity) -> np.ndarray:
 
     A rotating-mirror scanner takes its beams one after another: while the robot turns at ω, the beam
     at time t sees the world from a frame turned by ωt. Matching two such scans taken at different
-    turn rates biases the estimated rotation (by about ω·duration/π of each turn), which accumulates
-    into heading drift. The pose at t is Exp(ξt); for the milliseconds of a sweep the translation is
+    turn rates biases the estimated rotation by about ω·duration / field of view of each turn, which
+    accumulates into heading drift. The pose at t is Exp(ξt); for the milliseconds of a sweep the translation is
     v·t to first order.
     """
     vx, vy, w = (float(v) for v in velocity)

@@ -49,6 +49,6 @@ def configs():
 
 def test_known_sweep_duration_removes_the_turning_bias(configs):
     skewed, deskewed = (_heading_error(c) for c in configs)
-    # expected bias of the skewed scans: about ω·sweep/π of every turn, 1.6 % of 360° ≈ 5.7°
+    # expected bias of the skewed scans: ω·sweep / field of view (π) of every turn, 1.6 % of 360° ≈ 5.7°
     assert skewed > 2.0, skewed
     assert deskewed < 0.25 * skewed, (skewed, deskewed)
