@@ -31,7 +31,7 @@ from rsm_graph.frontend.matcher import match_scans  # noqa: E402
 from rsm_graph.sim.scenes import scene_pair, seed_scene  # noqa: E402
 
 KERNELS = ("l2", "huber", "tukey", "cauchy", "geman_mcclure", "em")
-GRADUATED = "cauchy+gm"   # the graduated-robustness option: cauchy, then a gated geman_mcclure final stage
+GRADUATED = "cauchy+gm"   # the default: cauchy, then a gated geman_mcclure final stage
 
 
 def kernel_config(name: str, **kw) -> MatchConfig:
@@ -154,8 +154,9 @@ def robustness_section(cases, kernels=KERNELS, title=None):
     if default in results:
         summary += (f"; default config = {default}: {100 * rate[default]:.1f} % "
                     f"({np.count_nonzero(~results[default])} failures)")
-    print(summary + f"; {GRADUATED} = cauchy then a geman_mcclure final stage kept where it fits clearly tighter "
-                    "(final_accept_z), other rows one kernel alone")
+    print(summary + f"; {GRADUATED} = cauchy then, on matches with inlier ratio < final_max_inlier_ratio, a "
+                    "geman_mcclure final stage kept where it fits clearly tighter (final_accept_z); other rows one "
+                    "kernel alone")
     return results
 
 

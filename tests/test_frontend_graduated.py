@@ -7,8 +7,9 @@ from rsm_graph.sim.scenes import scene_pair
 
 SINGLE = MatchConfig(final_kernel="none")
 ALWAYS = -1.0   # final_accept_z that keeps the final stage whatever it did
-STAGED = MatchConfig(final_kernel="geman_mcclure")
-FORCED = MatchConfig(final_kernel="geman_mcclure", final_accept_z=ALWAYS)
+# the mechanics of the stage itself: on every match, whatever its inlier ratio
+STAGED = MatchConfig(final_kernel="geman_mcclure", final_max_inlier_ratio=1.0)
+FORCED = MatchConfig(final_kernel="geman_mcclure", final_accept_z=ALWAYS, final_max_inlier_ratio=1.0)
 
 
 def _err(true_pose, result):
@@ -33,7 +34,8 @@ def test_final_stage_continues_from_the_first_stage():
     pair = scene_pair("warehouse", 4, 0.2)
     guess = se2.compose(pair.true_pose, [0.1, 0.05, 0.03])
     # no thinning: the two histories are then directly comparable
-    cfg = MatchConfig(source_spacing=0.0, final_kernel="geman_mcclure", final_accept_z=ALWAYS)
+    cfg = MatchConfig(source_spacing=0.0, final_kernel="geman_mcclure", final_accept_z=ALWAYS,
+                      final_max_inlier_ratio=1.0)
     single = match_scans(pair.source, pair.target, guess, replace_final(cfg, "none"), initial_search="never")
     staged = match_scans(pair.source, pair.target, guess, cfg, initial_search="never")
     n = single.iterations
@@ -46,7 +48,7 @@ def test_result_weights_are_the_final_kernels():
     pair = scene_pair("room", 8, 0.3)
     # point-to-point rows without thinning: the residual norm of every weighted point is known
     cfg = MatchConfig(metric="point_to_point", source_spacing=0.0, final_kernel="geman_mcclure",
-                      final_accept_z=ALWAYS)
+                      final_accept_z=ALWAYS, final_max_inlier_ratio=1.0)
     r = match_scans(pair.source, pair.target, pair.true_pose, cfg, initial_search="never")
     m = np.isfinite(r.residuals) & (r.weights > 0)
     m2 = 2 * r.residuals[m] ** 2                   # squared residual norm (residuals are per row dimension)
@@ -69,7 +71,7 @@ def test_final_stage_is_kept_only_where_it_fits_clearly_tighter():
     single = match_scans(pair.source, pair.target, guess, SINGLE, initial_search="never")
     staged = match_scans(pair.source, pair.target, guess, STAGED, initial_search="never")
     never = match_scans(pair.source, pair.target, guess, MatchConfig(final_kernel="geman_mcclure",
-                        final_accept_z=1e6), initial_search="never")
+                        final_accept_z=1e6, final_max_inlier_ratio=1.0), initial_search="never")
     assert staged.iterations > single.iterations
     assert np.median(staged.residuals[np.isfinite(staged.residuals)]) < \
         0.8 * np.median(single.residuals[np.isfinite(single.residuals)])
@@ -112,7 +114,8 @@ def test_em_and_same_kernel_run_one_stage():
     pair = scene_pair("room", 9, 0.1)
     guess = se2.compose(pair.true_pose, [0.05, 0.0, 0.02])
     for kernel in ("em", "geman_mcclure"):
-        a = match_scans(pair.source, pair.target, guess, MatchConfig(kernel=kernel, final_kernel="geman_mcclure"),
+        a = match_scans(pair.source, pair.target, guess, MatchConfig(kernel=kernel, final_kernel="geman_mcclure",
+                                                                     final_max_inlier_ratio=1.0),
                         initial_search="never")
         b = match_scans(pair.source, pair.target, guess, MatchConfig(kernel=kernel, final_kernel="none"),
                         initial_search="never")
@@ -142,3 +145,19 @@ def test_a_failed_match_on_a_thinned_source_still_reports_every_point():
     r = match_scans(source, target, None, initial_search="never")
     assert not r.converged
     assert r.weights.shape == r.dynamic.shape == (len(source),)
+
+
+def test_default_runs_the_final_stage_only_where_many_points_are_unexplained():
+    """final_max_inlier_ratio: a match that explains nearly every point is left as the first stage made it."""
+    default = MatchConfig()
+    assert default.final_kernel == "geman_mcclure" and default.final_max_inlier_ratio < 1.0
+    for seed, movers, runs in ((56, 0.4, True), (12, 0.0, False)):
+        pair = scene_pair("room", seed, movers)
+        guess = se2.compose(pair.true_pose, [0.05, -0.05, np.deg2rad(2.0)])
+        single = match_scans(pair.source, pair.target, guess, SINGLE, initial_search="never")
+        staged = match_scans(pair.source, pair.target, guess, default, initial_search="never")
+        assert (single.inlier_ratio < default.final_max_inlier_ratio) == runs
+        assert (staged.iterations > single.iterations) == runs
+        if not runs:
+            assert staged.cost_history == single.cost_history
+            np.testing.assert_array_equal(staged.pose_vector(), single.pose_vector())

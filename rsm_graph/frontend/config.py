@@ -35,18 +35,21 @@ class MatchConfig:
     kernel: Kernel = field(default="cauchy", metadata=dict(
         help="robust kernel for IRLS weights w = psi(s)/s; 'em' = Gaussian+uniform mixture responsibilities"))
     final_kernel: Literal["none", "tukey", "cauchy", "geman_mcclure"] = field(
-        default="none", metadata=dict(
+        default="geman_mcclure", metadata=dict(
             help="graduated robustness: from the selected solution, continue at the final gate with this "
                  "redescending kernel (its own 95%-efficiency constant), kept only if final_accept_z says it fits "
                  "clearly tighter; 'kernel' finds the basin, the final kernel stops the movers' pull. none = one "
-                 "stage (also ignored for em). geman_mcclure reaches 99 % on the synthetic pairs and is neutral on "
-                 "the real pairs and full pipelines, but MIT odometry-only rotation got ~5 % worse and matches "
-                 "take 5-10 % longer, hence off"))
+                 "stage (also ignored for em). Run on every match it made open-loop rotation drift on the real "
+                 "bags ~5-10 % worse, hence final_max_inlier_ratio"))
     final_accept_z: float = field(default=2.0, metadata=dict(
         help="the final stage's pose replaces the first stage's only if its median |residual| (matched points, "
              "final gate) is lower by more than this many standard errors of a difference of two medians of "
              "n half-normal residuals (a drop beyond 1.65 z / sqrt(n)): a clearly tighter fit, not a "
              "re-weighting of a good one, and by more than min_sigma in metres. Negative: always keep it"))
+    final_max_inlier_ratio: float = field(default=0.75, metadata=dict(
+        min=0.0, max=1.0, help="the final stage runs only on matches whose first-stage inlier ratio is below this: "
+                               "where a large share of the points is unexplained, movers may pull the fit; where "
+                               "nearly all are explained it can only re-weight a good fit (1: every match)"))
     metric: Literal["point_to_point", "point_to_line"] = field(default="point_to_line", metadata=dict(
         help="residual: point-to-line uses target normals (falls back to point-to-point where none fit)"))
     scale: Literal["mad", "fixed"] = field(default="mad", metadata=dict(

@@ -207,7 +207,7 @@ def _graduate(result: MatchResult, first: _Loop, source, target, cfg: MatchConfi
     Applied once, to the selected solution, so the global search's other candidates do not pay for it."""
     ev = first.final
     if (cfg.final_kernel in ("none", cfg.kernel) or cfg.kernel == "em" or result.residuals is None
-            or ev is None):
+            or ev is None or not result.inlier_ratio < cfg.final_max_inlier_ratio):
         return result
     final_cfg = replace(cfg, kernel=cfg.final_kernel, k=None)
     sub, sub_prior = _subset(source, prior, keep)
