@@ -25,7 +25,7 @@ from common import REPO, median  # noqa: E402
 sys.path.insert(0, str(REPO))
 
 #: with --ablation: each part of the plain baseline on its own, to see which one costs the accuracy
-ABLATION = {"ate_matcher_l2": {"matcher": {"kernel": "l2"}},
+ABLATION = {"ate_matcher_l2": {"matcher": {"kernel": "l2", "final_kernel": "none"}},
             "ate_backend_none": {"backend": {"kernel": "none"}},
             "ate_policy_off": {"edge_policy": {"enabled": False}}}
 

@@ -15,9 +15,10 @@ import numpy as np
 
 from .. import se2
 
-#: the plain pipeline the robust default is compared with: L2 in the matcher and in the back end, and
-#: no edge policy (every match enters the graph with its own covariance, whatever its quality)
-BASELINE_OVERRIDES = {"matcher": {"kernel": "l2"}, "backend": {"kernel": "none"}, "edge_policy": {"enabled": False}}
+#: the plain pipeline the robust default is compared with: L2 in the matcher (no robust final stage) and in
+#: the back end, and no edge policy (every match enters the graph with its own covariance, whatever its quality)
+BASELINE_OVERRIDES = {"matcher": {"kernel": "l2", "final_kernel": "none"}, "backend": {"kernel": "none"},
+                      "edge_policy": {"enabled": False}}
 
 
 @dataclass(frozen=True)
