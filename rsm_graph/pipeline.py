@@ -225,6 +225,11 @@ class _Tracker:
             if decision is not None:
                 self.stats.nonkeyframe_actions[decision.action] += 1
 
+    def _recent_poses(self) -> list:
+        """(stamp, world pose or None) of the last two scans, recomputed from (keyframe, relative pose):
+        loop optimisations move the keyframes."""
+        return [(t, None if rel is None else se2.compose(self.est[k], rel)) for t, k, rel in self.recent]
+
     def _velocity(self, stamp: float, odom) -> np.ndarray | None:
         """The laser's velocity (vx, vy, ω; laser frame, per second) over the interval ending at this scan:
         from wheel odometry when it covers the interval, else the front end's motion between the last two
@@ -232,7 +237,7 @@ class _Tracker:
         if odom is not None and self.prev_odom is not None and self.stamps:
             dt = stamp - self.stamps[-1]
             return np.array(se2.log_between_one(self.prev_odom, odom)) / dt if 0 < dt < 1.0 else None
-        recent = [(t, None if rel is None else se2.compose(self.est[k], rel)) for t, k, rel in self.recent]
+        recent = self._recent_poses()
         if len(recent) == 2 and recent[0][1] is not None and recent[1][1] is not None:
             dt = recent[1][0] - recent[0][0]
             if 0 < dt < 1.0 and stamp - recent[1][0] < 1.0:
@@ -246,8 +251,7 @@ class _Tracker:
         then start the matcher tens of degrees off)."""
         kf_pose = self.est[-1]
         out = []
-        # world poses recomputed from (keyframe, relative pose): loop optimisations move the keyframes
-        recent = [(t, None if rel is None else se2.compose(self.est[k], rel)) for t, k, rel in self.recent]
+        recent = self._recent_poses()
         if recent and recent[-1][1] is not None:
             t1, p1 = recent[-1]
             if odom is not None and self.prev_odom is not None:
