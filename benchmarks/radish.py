@@ -9,6 +9,8 @@ off, and full / odometry-only without de-skewing (the per-log sweep time set to 
 metric of Kümmerle et al. 2009 (mean ± std of |translation| and |rotation| over all relations);
 "x real" is the log's duration divided by the pipeline's CPU time (one process, one core; the wall time
 is shown too and is larger when other jobs share the machine).
+"torn N, max M m" counts keyframe intervals where the optimum departs from both the scan match and the
+odometry (conflicting loop closures; report.json's torn_intervals).
 Published numbers for comparison: Kümmerle et al. 2009 (scan matching) and Hess et al. 2016 (Cartographer).
 """
 from __future__ import annotations
@@ -99,6 +101,9 @@ def main(argv=None) -> int:
             vs = f"{e.trans_mean / bar:5.2f}x {'Kümmerle SM' if open_loop else 'Cartographer'}"
             if not open_loop:
                 vs += f", rot {e.rot_mean_deg / carto[1]:4.2f}x"
+            torn = res.report["torn_intervals"]
+            if torn:   # where conflicting loop closures made the trajectory jump (backend/consistency.py)
+                vs += f"; torn {len(torn)}, max {max(t['translation_m'] for t in torn):.2f} m"
             print(f"{name:10s} {label:20s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
                   f"{e.rot_std_deg:5.3f} {res.report['loop_closures']['kept']:5d} {wall:7.1f} {cpu:7.1f} {dur / cpu:6.1f}  {vs}"
                   f"{'' if e.n_missing == 0 else f'  ({e.n_missing} relations missing)'}", flush=True)

@@ -22,6 +22,7 @@ import numpy as np
 
 from . import se2
 from .backend import edge_policy, loop_closure, odometry
+from .backend.consistency import torn_intervals
 from .backend.edge_policy import EdgePolicyConfig
 from .backend.graph import PoseGraph
 from .backend.loop_closure import LoopClosureConfig
@@ -485,7 +486,9 @@ def _finish(tracker: _Tracker, config: PipelineConfig, source: str, t_start: flo
     st.timings["poses"] = time.perf_counter() - t0
     st.timings["total"] = time.perf_counter() - t_start
     loops = tuple((e.i, e.j) for e in tracker.graph.edges if e.kind == "loop")
-    report = _report(tracker, config, res, fallback, removed, loops, source)
+    torn = [] if res is None else torn_intervals(tracker.graph, res.keys, res.poses,
+                                                 loop_closure.gate_threshold(config.loop_closure))
+    report = _report(tracker, config, res, fallback, removed, loops, source, torn)
     kf_idx = np.array([kf.scan_index for kf in tracker.kfs])
     return RunResult(np.array(tracker.stamps), poses, np.array([kf.stamp for kf in tracker.kfs]), kf_poses,
                      kf_idx, tracker.graph, report, loops, tuple(kf.scan for kf in tracker.kfs), config)
@@ -572,7 +575,7 @@ def _histogram(values, bins) -> dict:
     return {"bin_edges": [float(e) for e in edges], "counts": [int(c) for c in counts]}
 
 
-def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, loops, source) -> dict:
+def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, loops, source, torn=()) -> dict:
     st = tracker.stats
     g = tracker.graph
     cond = np.log10(np.maximum(np.asarray(st.condition_numbers, dtype=float), 1.0))
@@ -602,6 +605,10 @@ def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, l
                     "initial_error": None if res is None else res.initial_error,
                     "final_error": None if res is None else res.final_error,
                     "fallback": fallback},
+        # see backend/consistency.py: where conflicting loop closures made the trajectory jump
+        "torn_intervals": [{"keyframes": [t.i, t.j], "stamp": tracker.kfs[t.j].stamp, "chi2": t.chi2,
+                            "translation_m": round(t.translation_m, 4), "rotation_deg": round(t.rotation_deg, 3)}
+                           for t in torn],
         "timings_s": {k: round(v, 4) for k, v in st.timings.items()},
         "config": to_dict(config),
     }

@@ -64,6 +64,7 @@ def test_run_writes_every_output_with_one_pose_per_scan(short_log, tmp_path):
     assert report["keyframes"] >= 2
     assert set(report["timings_s"]) >= {"read", "matching", "loop_closure", "optimization", "outputs", "total"}
     assert report["config"]["backend"]["kernel"] == "geman_mcclure"
+    assert report["torn_intervals"] == []  # a short slice: no loop closure can pull the chain apart
     import gtsam
 
     graph, initial = gtsam.readG2o(str(out / "graph.g2o"), False)

@@ -38,6 +38,12 @@ def main(args) -> int:
           f"{kfm['dropped']}, inflated {kfm['inflated']}, degenerate {kfm['degenerate']}; loop closures "
           f"tried {lc['tried']}, accepted {lc['accepted']}, kept {lc['kept']}; "
           f"{r['timings_s']['total']:.1f} s", file=sys.stdout)
+    torn = r["torn_intervals"]
+    if torn:
+        worst = max(torn, key=lambda t: t["translation_m"])
+        print(f"warning: the optimum departs from both the scan match and the odometry at {len(torn)} keyframe "
+              f"interval(s) (conflicting loop closures; largest {worst['translation_m']:.2f} m at stamp "
+              f"{worst['stamp']:.3f}); report.json lists them under torn_intervals", file=sys.stderr)
     if r["backend"]["fallback"]:
         print(f"warning: {r['backend']['fallback']}", file=sys.stderr)
     print(f"outputs in {out}")
