@@ -43,6 +43,7 @@ loop_closure:
   every: 3
   max_candidates: 2
   retry_after: 3.0
+  conflict_path: 5.0
   submap_keyframes: 5
   min_inlier_ratio: 0.6
   gate_probability: 0.999

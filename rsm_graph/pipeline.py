@@ -22,7 +22,7 @@ import numpy as np
 
 from . import se2
 from .backend import edge_policy, loop_closure, odometry
-from .backend.consistency import torn_intervals
+from .backend.consistency import chain_poses, conflicting_loops, torn_intervals
 from .backend.edge_policy import EdgePolicyConfig
 from .backend.graph import PoseGraph
 from .backend.loop_closure import LoopClosureConfig
@@ -467,6 +467,7 @@ def _finish(tracker: _Tracker, config: PipelineConfig, source: str, t_start: flo
                        f"{len(tracker.kfs)} with at least {config.preprocess.min_points} usable points")
     t0 = time.perf_counter()
     fallback, removed, res = None, 0, None
+    conflicting = _remove_conflicting_loops(tracker, config)
     try:
         res = optimize(tracker.graph, config.backend)
         removed = _remove_bad_loops(tracker, res, config)
@@ -488,10 +489,23 @@ def _finish(tracker: _Tracker, config: PipelineConfig, source: str, t_start: flo
     loops = tuple((e.i, e.j) for e in tracker.graph.edges if e.kind == "loop")
     torn = [] if res is None else torn_intervals(tracker.graph, res.keys, res.poses,
                                                  loop_closure.gate_threshold(config.loop_closure))
-    report = _report(tracker, config, res, fallback, removed, loops, source, torn)
+    report = _report(tracker, config, res, fallback, removed, loops, source, torn, conflicting)
     kf_idx = np.array([kf.scan_index for kf in tracker.kfs])
     return RunResult(np.array(tracker.stamps), poses, np.array([kf.stamp for kf in tracker.kfs]), kf_poses,
                      kf_idx, tracker.graph, report, loops, tuple(kf.scan for kf in tracker.kfs), config)
+
+
+def _remove_conflicting_loops(tracker: _Tracker, config: PipelineConfig) -> int:
+    """Remove loop closures that contradict another one nearby (backend/consistency.py) → how many."""
+    lc = config.loop_closure
+    if lc.conflict_path <= 0:
+        return 0
+    g = tracker.graph
+    bad = conflicting_loops(g, chain_poses(g, len(tracker.kfs)), np.asarray(tracker.travelled),
+                            lambda path: loop_closure.drift_covariance(path, lc), loop_closure.gate_threshold(lc),
+                            lc.conflict_path)
+    g.edges = [e for n, e in enumerate(g.edges) if n not in bad]
+    return len(bad)
 
 
 def _remove_bad_loops(tracker: _Tracker, res, config: PipelineConfig) -> int:
@@ -575,7 +589,8 @@ def _histogram(values, bins) -> dict:
     return {"bin_edges": [float(e) for e in edges], "counts": [int(c) for c in counts]}
 
 
-def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, loops, source, torn=()) -> dict:
+def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, loops, source, torn=(),
+            conflicting=0) -> dict:
     st = tracker.stats
     g = tracker.graph
     cond = np.log10(np.maximum(np.asarray(st.condition_numbers, dtype=float), 1.0))
@@ -598,7 +613,8 @@ def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, l
         "log10_condition_number_histogram": _histogram(cond, np.arange(0, 7)),
         "loop_closures": {"tried": st.loops_tried, "accepted": st.loops_accepted,
                           "rejected": dict(sorted(st.loops_rejected.items())),
-                          "removed_after_optimization": removed, "kept": len(loops),
+                          "removed_conflicting": conflicting, "removed_after_optimization": removed,
+                          "kept": len(loops),
                           "intermediate_optimizations": st.loop_optimizations, "stamp_pairs": loop_stamps},
         "backend": {"optimizer": config.backend.optimizer, "kernel": config.backend.kernel,
                     "iterations": None if res is None else res.iterations,

@@ -67,3 +67,71 @@ def test_a_rotation_tear_is_measured_in_degrees():
     poses = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, np.radians(10.0)]])
     (t,) = torn_intervals(g, [0, 1, 2], poses, GATE)
     assert (t.i, t.j) == (1, 2) and t.rotation_deg == pytest.approx(10.0) and t.translation_m < 1e-9
+
+
+def drift(path):
+    return np.diag([(0.05 * path) ** 2, (0.05 * path) ** 2, np.radians(0.5 * path) ** 2])
+
+
+def square_loop(second_loop_error=(0.0, 0.0, 0.0)) -> tuple[PoseGraph, np.ndarray]:
+    """A 4 m square driven twice (0.5 m steps, 32 keyframes per lap) with two loop closures between the laps
+    at neighbouring keyframes; the second one off by ``second_loop_error``."""
+    g = PoseGraph()
+    steps = []
+    for side in range(8):
+        for _ in range(7):
+            steps.append([0.5, 0.0, 0.0])
+        steps.append([0.5, 0.0, np.pi / 2])
+    pose = np.zeros(3)
+    for k, s in enumerate(steps):
+        g.add_node(k, pose)
+        pose = np.array([pose[0] + np.cos(pose[2]) * s[0], pose[1] + np.sin(pose[2]) * s[0], pose[2] + s[2]])
+    g.add_node(len(steps), pose)
+    for k, s in enumerate(steps):
+        g.add_edge(k, k + 1, s, MATCH, "match")
+        g.add_edge(k, k + 1, [0.4, 0.0, 0.0], ODOM, "odometry")   # worse than the match: chain_poses must not use it
+    travelled = 0.5 * np.arange(len(steps) + 1)
+    g.add_edge(3, 35, [0.0, 0.0, 0.0], LOOP, "loop")        # the same place one lap later
+    g.add_edge(4, 37, se2_compose([0.5, 0.0, 0.0], second_loop_error), LOOP, "loop")
+    return g, travelled
+
+
+def se2_compose(a, b):
+    from rsm_graph import se2
+
+    return se2.compose(np.asarray(a, float), np.asarray(b, float))
+
+
+def test_chain_poses_compose_the_matches():
+    from rsm_graph.backend.consistency import chain_poses
+
+    g, _ = square_loop()
+    chain = chain_poses(g, len(g.nodes))
+    np.testing.assert_allclose(chain[32], [0.0, 0.0, 0.0], atol=1e-9)   # one lap closes exactly
+    np.testing.assert_allclose(chain[4], [2.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_agreeing_nearby_loop_closures_are_kept():
+    from rsm_graph.backend.consistency import chain_poses, conflicting_loops
+
+    g, travelled = square_loop()
+    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, drift, GATE, 5.0) == set()
+
+
+def test_contradicting_nearby_loop_closures_are_both_reported():
+    from rsm_graph.backend.consistency import chain_poses, conflicting_loops
+
+    g, travelled = square_loop((0.0, 0.8, 0.0))   # a corridor alias: 0.8 m sideways
+    loops = {n for n, e in enumerate(g.edges) if e.kind == "loop"}
+    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, drift, GATE, 5.0) == loops
+    # within the drift the chain may have over the stretches between them, they are not a contradiction
+    g, travelled = square_loop((0.0, 0.1, 0.0))
+    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, drift, GATE, 5.0) == set()
+
+
+def test_loop_closures_far_apart_along_the_path_are_not_compared():
+    from rsm_graph.backend.consistency import chain_poses, conflicting_loops
+
+    g, travelled = square_loop((0.0, 0.8, 0.0))
+    # the new ends are 1 m of path apart: a 0.5 m limit leaves the pair unchecked
+    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, drift, GATE, 0.5) == set()

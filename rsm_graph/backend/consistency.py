@@ -1,4 +1,5 @@
-"""A posteriori check of the optimum: keyframe intervals where the trajectory is torn apart.
+"""Consistency checks around the optimisation: loop closures that contradict each other (before), keyframe
+intervals where the optimum tears the trajectory apart (after).
 
 Sequential edges carry the robust kernel (so a bad match cannot bend the trajectory), which has a price:
 when loop closures contradict each other, the optimiser can settle the conflict by giving up one
@@ -47,3 +48,47 @@ def torn_intervals(graph: PoseGraph, keys, poses, threshold: float) -> list[Torn
             out.append(TornInterval(i, j, {k: round(float(v), 1) for k, v in chi2.items()},
                                     float(np.hypot(d[0], d[1])), float(np.degrees(abs(d[2])))))
     return out
+
+
+def chain_poses(graph: PoseGraph, n: int) -> np.ndarray:
+    """Keyframe poses from the sequential edges alone (the match where kept, else the odometry): what the
+    front end says about keyframes close in the sequence, before any loop closure."""
+    step: dict[int, np.ndarray] = {}
+    for e in graph.edges:
+        if e.j == e.i + 1 and e.kind != "loop" and (e.kind == "match" or e.i not in step):
+            step[e.i] = e.measurement
+    out = np.zeros((n, 3))
+    for k in range(1, n):
+        out[k] = se2.compose(out[k - 1], step.get(k - 1, np.zeros(3)))
+    return out
+
+
+def conflicting_loops(graph: PoseGraph, chain: np.ndarray, travelled: np.ndarray, drift_covariance,
+                      threshold: float, max_path: float) -> set[int]:
+    """Indices (into graph.edges) of loop closures that contradict another loop closure nearby.
+
+    Loop edges old_a→new_a and old_b→new_b whose ends are close along the path (≤ ``max_path`` metres
+    apart at both ends) close a cycle with two short stretches of the chain: z_a ∘ chain(new_a→new_b) ∘
+    z_b⁻¹ ∘ chain(old_b→old_a) must be the identity, within the loops' covariances plus the chain's drift
+    over the two stretches (``drift_covariance(path_length)``). A pair that fails cannot both be right,
+    and nothing local says which one is, so both are reported.
+    """
+    loops = [(n, e) for n, e in enumerate(graph.edges) if e.kind == "loop"]
+    loops.sort(key=lambda ne: travelled[ne[1].j])
+    new_end = np.array([travelled[e.j] for _, e in loops])
+    bad: set[int] = set()
+    for a, (na, ea) in enumerate(loops):
+        # only loops whose new ends are within max_path (sorted, so a window) can pair with this one
+        for b in range(a + 1, int(np.searchsorted(new_end, new_end[a] + max_path, side="right"))):
+            nb, eb = loops[b]
+            p_old = abs(travelled[ea.i] - travelled[eb.i])
+            if p_old > max_path:
+                continue
+            p_new = new_end[b] - new_end[a]
+            cycle = se2.compose(se2.compose(ea.measurement, se2.between(chain[ea.j], chain[eb.j])),
+                                se2.compose(se2.inverse(eb.measurement), se2.between(chain[eb.i], chain[ea.i])))
+            err = se2.log(cycle)
+            cov = ea.covariance + eb.covariance + drift_covariance(p_old + p_new)
+            if float(err @ np.linalg.solve(cov, err)) > threshold:
+                bad.update((na, nb))
+    return bad

@@ -59,6 +59,11 @@ class LoopClosureConfig:
         min=0.0, help="metres of path before an old keyframe whose verification failed is a candidate again; "
                       "meanwhile the search moves on to the next-nearest places (after drift the nearest "
                       "place in the estimate is often not the one the robot is at); 0: always nearest first"))
+    conflict_path: float = field(default=5.0, metadata=dict(
+        min=0.0, help="metres: before the final optimisation, every two loop closures whose ends lie within this "
+                      "path length of each other (at both ends) are checked against each other through the short "
+                      "stretches of chain between them; pairs that cannot both hold are both removed (nothing local "
+                      "says which one is wrong, and left in, the optimiser tears the chain between them); 0: off"))
     optimize_every: int = field(default=50, metadata=dict(
         min=1, help="re-optimise the graph after this many accepted loop closures"))
     reoptimize_xy: float = field(default=0.2, metadata=dict(
