@@ -182,3 +182,20 @@ def test_corridor_log_uses_odometry_along_the_corridor(tmp_path):
     # the matches pin the lateral position and heading, odometry the position along the corridor
     assert est < 1.5 * odo + 0.05, (est, odo)
     assert res.report["keyframes"] > 20  # the robot drove ~25 m: keyframes must follow the odometry
+
+
+def test_torn_intervals_reach_the_report_and_a_warning(short_log, tmp_path, monkeypatch, capsys):
+    import rsm_graph.pipeline as pipeline
+    from rsm_graph.backend.consistency import TornInterval
+
+    # the short slice has no tear of its own (see above); stand in one found by the real check's interface
+    tear = TornInterval(1, 2, {"match": 900.0, "odometry": 40.0}, 0.42, 3.0)
+    monkeypatch.setattr(pipeline, "torn_intervals", lambda graph, keys, poses, thr: [tear])
+    out = tmp_path / "out"
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(NO_PICTURES)
+    assert cli(["run", str(short_log), "--out", str(out), "--config", str(cfg), "--no-progress"]) == 0
+    (torn,) = json.loads((out / "report.json").read_text())["torn_intervals"]
+    assert torn["keyframes"] == [1, 2] and torn["translation_m"] == 0.42 and torn["chi2"]["match"] == 900.0
+    err = capsys.readouterr().err
+    assert "1 keyframe interval(s)" in err and "largest 0.42 m" in err
