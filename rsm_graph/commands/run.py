@@ -36,7 +36,8 @@ def main(args) -> int:
     kfm = r["edges"]["keyframe_matches"]
     print(f"{r['scans']} scans, {r['keyframes']} keyframes; matches kept {kfm['kept']}, dropped "
           f"{kfm['dropped']}, inflated {kfm['inflated']}, degenerate {kfm['degenerate']}; loop closures "
-          f"tried {lc['tried']}, accepted {lc['accepted']}, kept {lc['kept']}; "
+          f"tried {lc['tried']}, accepted {lc['accepted']}, kept {lc['kept']} (removed: {lc['removed_conflicting']} "
+          f"contradicting each other, {lc['removed_after_optimization']} after the optimisation); "
           f"{r['timings_s']['total']:.1f} s", file=sys.stdout)
     torn = r["torn_intervals"]
     if torn:
