@@ -589,8 +589,8 @@ def _histogram(values, bins) -> dict:
     return {"bin_edges": [float(e) for e in edges], "counts": [int(c) for c in counts]}
 
 
-def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, loops, source, torn=(),
-            conflicting=0) -> dict:
+def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, loops, source, torn,
+            conflicting) -> dict:
     st = tracker.stats
     g = tracker.graph
     cond = np.log10(np.maximum(np.asarray(st.condition_numbers, dtype=float), 1.0))

@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import se2
 from .graph import PoseGraph, whitened_chi2
+from .loop_closure import mahalanobis2
 
 
 @dataclass(frozen=True)
@@ -87,8 +88,7 @@ def conflicting_loops(graph: PoseGraph, chain: np.ndarray, travelled: np.ndarray
             p_new = new_end[b] - new_end[a]
             cycle = se2.compose(se2.compose(ea.measurement, se2.between(chain[ea.j], chain[eb.j])),
                                 se2.compose(se2.inverse(eb.measurement), se2.between(chain[eb.i], chain[ea.i])))
-            err = se2.log(cycle)
             cov = ea.covariance + eb.covariance + drift_covariance(p_old + p_new)
-            if float(err @ np.linalg.solve(cov, err)) > threshold:
+            if mahalanobis2(np.zeros(3), cycle, cov) > threshold:
                 bad.update((na, nb))
     return bad
