@@ -487,8 +487,8 @@ def _finish(tracker: _Tracker, config: PipelineConfig, source: str, t_start: flo
     st.timings["poses"] = time.perf_counter() - t0
     st.timings["total"] = time.perf_counter() - t_start
     loops = tuple((e.i, e.j) for e in tracker.graph.edges if e.kind == "loop")
-    torn = [] if res is None else torn_intervals(tracker.graph, res.keys, res.poses,
-                                                 loop_closure.gate_threshold(config.loop_closure))
+    torn = torn_intervals(tracker.graph, sorted(tracker.graph.nodes), kf_poses,
+                          loop_closure.gate_threshold(config.loop_closure))
     report = _report(tracker, config, res, fallback, removed, loops, source, torn, conflicting)
     kf_idx = np.array([kf.scan_index for kf in tracker.kfs])
     return RunResult(np.array(tracker.stamps), poses, np.array([kf.stamp for kf in tracker.kfs]), kf_poses,
@@ -501,9 +501,7 @@ def _remove_conflicting_loops(tracker: _Tracker, config: PipelineConfig) -> int:
     if lc.conflict_path <= 0:
         return 0
     g = tracker.graph
-    bad = conflicting_loops(g, chain_poses(g, len(tracker.kfs)), np.asarray(tracker.travelled),
-                            lambda path: loop_closure.drift_covariance(path, lc), loop_closure.gate_threshold(lc),
-                            lc.conflict_path)
+    bad = conflicting_loops(g, chain_poses(g, len(tracker.kfs)), np.asarray(tracker.travelled), lc)
     g.edges = [e for n, e in enumerate(g.edges) if n not in bad]
     return len(bad)
 

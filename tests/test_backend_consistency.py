@@ -69,10 +69,6 @@ def test_a_rotation_tear_is_measured_in_degrees():
     assert (t.i, t.j) == (1, 2) and t.rotation_deg == pytest.approx(10.0) and t.translation_m < 1e-9
 
 
-def drift(path):
-    return np.diag([(0.05 * path) ** 2, (0.05 * path) ** 2, np.radians(0.5 * path) ** 2])
-
-
 def square_loop(second_loop_error=(0.0, 0.0, 0.0)) -> tuple[PoseGraph, np.ndarray]:
     """A 4 m square driven twice (0.5 m steps, 32 keyframes per lap) with two loop closures between the laps
     at neighbouring keyframes; the second one off by ``second_loop_error``."""
@@ -115,7 +111,7 @@ def test_agreeing_nearby_loop_closures_are_kept():
     from rsm_graph.backend.consistency import chain_poses, conflicting_loops
 
     g, travelled = square_loop()
-    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, drift, GATE, 5.0) == set()
+    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, LoopClosureConfig()) == set()
 
 
 def test_contradicting_nearby_loop_closures_are_both_reported():
@@ -123,10 +119,10 @@ def test_contradicting_nearby_loop_closures_are_both_reported():
 
     g, travelled = square_loop((0.0, 0.8, 0.0))   # a corridor alias: 0.8 m sideways
     loops = {n for n, e in enumerate(g.edges) if e.kind == "loop"}
-    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, drift, GATE, 5.0) == loops
+    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, LoopClosureConfig()) == loops
     # within the drift the chain may have over the stretches between them, they are not a contradiction
     g, travelled = square_loop((0.0, 0.1, 0.0))
-    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, drift, GATE, 5.0) == set()
+    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, LoopClosureConfig()) == set()
 
 
 def test_loop_closures_far_apart_along_the_path_are_not_compared():
@@ -134,4 +130,5 @@ def test_loop_closures_far_apart_along_the_path_are_not_compared():
 
     g, travelled = square_loop((0.0, 0.8, 0.0))
     # the new ends are 1 m of path apart: a 0.5 m limit leaves the pair unchecked
-    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled, drift, GATE, 0.5) == set()
+    assert conflicting_loops(g, chain_poses(g, len(g.nodes)), travelled,
+                             LoopClosureConfig(conflict_path=0.5)) == set()

@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import se2
 from .graph import PoseGraph, whitened_chi2
-from .loop_closure import mahalanobis2
+from .loop_closure import LoopClosureConfig, drift_covariance, gate_threshold, mahalanobis2
 
 
 @dataclass(frozen=True)
@@ -64,16 +64,17 @@ def chain_poses(graph: PoseGraph, n: int) -> np.ndarray:
     return out
 
 
-def conflicting_loops(graph: PoseGraph, chain: np.ndarray, travelled: np.ndarray, drift_covariance,
-                      threshold: float, max_path: float) -> set[int]:
+def conflicting_loops(graph: PoseGraph, chain: np.ndarray, travelled: np.ndarray,
+                      config: LoopClosureConfig) -> set[int]:
     """Indices (into graph.edges) of loop closures that contradict another loop closure nearby.
 
-    Loop edges old_a→new_a and old_b→new_b whose ends are close along the path (≤ ``max_path`` metres
-    apart at both ends) close a cycle with two short stretches of the chain: z_a ∘ chain(new_a→new_b) ∘
-    z_b⁻¹ ∘ chain(old_b→old_a) must be the identity, within the loops' covariances plus the chain's drift
-    over the two stretches (``drift_covariance(path_length)``). A pair that fails cannot both be right,
-    and nothing local says which one is, so both are reported.
+    Loop edges old_a→new_a and old_b→new_b whose ends are close along the path (≤ ``config.conflict_path``
+    metres apart at both ends) close a cycle with two short stretches of the chain: z_a ∘ chain(new_a→new_b)
+    ∘ z_b⁻¹ ∘ chain(old_b→old_a) must be the identity, within the loops' covariances plus the drift the
+    loop-closure gate assumes over the two stretches, under that gate's χ² threshold. A pair that fails
+    cannot both be right, and nothing local says which one is, so both are reported.
     """
+    max_path, threshold = config.conflict_path, gate_threshold(config)
     loops = [(n, e) for n, e in enumerate(graph.edges) if e.kind == "loop"]
     loops.sort(key=lambda ne: travelled[ne[1].j])
     new_end = np.array([travelled[e.j] for _, e in loops])
@@ -88,7 +89,7 @@ def conflicting_loops(graph: PoseGraph, chain: np.ndarray, travelled: np.ndarray
             p_new = new_end[b] - new_end[a]
             cycle = se2.compose(se2.compose(ea.measurement, se2.between(chain[ea.j], chain[eb.j])),
                                 se2.compose(se2.inverse(eb.measurement), se2.between(chain[eb.i], chain[ea.i])))
-            cov = ea.covariance + eb.covariance + drift_covariance(p_old + p_new)
+            cov = ea.covariance + eb.covariance + drift_covariance(p_old + p_new, config)
             if mahalanobis2(np.zeros(3), cycle, cov) > threshold:
                 bad.update((na, nb))
     return bad
