@@ -21,6 +21,7 @@ COMMANDS = {
     "info": "info",
     "export-odometry": "export_odometry",
     "map": "map",
+    "calibrate": "calibrate",
     "simulate": "simulate",
     "compare-kernels": "compare_kernels",
     "sweep": "sweep",
