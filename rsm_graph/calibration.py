@@ -3,8 +3,10 @@
 A log states its beam spacing (ROS ``angle_increment``; CARMEN lines carry none, and the convention for
 180 beams over 180° is ambiguous). A spacing off by (1+ε) stretches every scan's bearings. Scan matching
 cannot see that in its residuals, but each match then carries a small systematic error, and the
-odometry-only chain (loop closures off) drifts far more than it should. On the Freiburg logs: mit-csail,
-361 beams at exactly 0.5°, drifts 0.43 m over 300 s at 0.5° and 1.0–1.1 m at ±0.55 %.
+odometry-only chain (loop closures off) drifts far more than it should. On the Freiburg logs
+(benchmarks/calibrate.py): fr079 drifts 0.27–0.37 m over 300 s at its stored spacing and 0.25 % above
+it, 1.16 m at 0.5 % below and 1.4–1.8 m at ±1 %; mit-csail, 361 beams at exactly 0.5°, comes out at
+0.49977°.
 
 So the estimate needs no ground truth, only the log:
 
@@ -13,9 +15,11 @@ So the estimate needs no ground truth, only the log:
    reference (mean translation error of the relative pose over windows of ``span`` seconds);
 3. refine around the best grid scale and take the vertex of the parabola through the best three.
 
-The loop closures keep the reference's long-range geometry right even where its spacing is off, so
-the reference need not be re-run with the estimate (one pass is within the refinement step on the
-Freiburg logs; benchmarks/beam_spacing.py).
+The loop closures keep the reference's long-range geometry right even where its spacing is off, so one
+reference run at the configured spacing suffices: on a simulated log whose stated spacing is 1 % too
+wide, the reference run at that wrong spacing still puts the least drift at the true one
+(tests/test_calibration.py). Single events (one dropped match, a torn reference) can move the drift as
+much as the spacing does; ``local_minima`` > 1 says so.
 """
 from __future__ import annotations
 
@@ -27,6 +31,7 @@ import numpy as np
 
 from . import se2
 from .errors import RsmError
+
 
 def scale_grid(range_pct: float = 2.0, step_pct: float = 0.5) -> tuple[float, ...]:
     """Relative scales 1 ± range in steps (both in percent), e.g. 0.98, 0.985, ..., 1.02."""
@@ -170,6 +175,8 @@ def calibrate_beam_spacing(log_path, config, workers: int = 1, span: float | Non
     say(f"reference: {len(ref.stamps)} scans, {n_loops} loop closures, spacing {configured:.5f}°; "
         f"drift over {span:.0f} s windows")
 
+    drifts: dict[float, tuple[float, float]] = {}
+
     def evaluate(scales):
         jobs = [(log_path, _odometry_only(config, configured * s)) for s in scales]
         if workers > 1 and len(jobs) > 1:
@@ -187,7 +194,6 @@ def calibrate_beam_spacing(log_path, config, workers: int = 1, span: float | Non
             out.append(d[0])
         return out
 
-    drifts: dict[float, tuple[float, float]] = {}
     best, seen = search_scales(evaluate, coarse)
     points = tuple(DriftPoint(s, configured * s, *drifts[s]) for s in sorted(seen))
     lowest = min(seen, key=seen.get)

@@ -122,9 +122,10 @@ def test_calibrate_command_writes_the_sensor_section(office_log, tmp_path, capsy
 def test_calibrate_command_rejects_bad_arguments(office_log, tmp_path, capsys):
     assert cli(["calibrate", str(tmp_path / "missing.clf")]) != 0
     assert "no such file" in capsys.readouterr().err
-    assert cli(["calibrate", str(office_log), "--step", "0"]) != 0
+    out = tmp_path / "sensor.yaml"
+    assert cli(["calibrate", str(office_log), "--step", "0", "--out", str(out)]) != 0
     assert "--range/--step" in capsys.readouterr().err
-    assert not list(tmp_path.iterdir())
+    assert not out.exists()
 
 
 def test_count_local_minima():
