@@ -29,8 +29,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import se2
 from .errors import RsmError
+from .metrics import relative_errors
 
 
 def scale_grid(range_pct: float = 2.0, step_pct: float = 0.5) -> tuple[float, ...]:
@@ -85,9 +85,8 @@ def window_drift(ref_stamps, ref_poses, stamps, poses, span: float, stride: int 
     i, j = i[keep], j[keep]
     if not len(i):
         raise ValueError(f"window_drift: the log is shorter than the span ({span:g} s)")
-    ref_poses, poses = np.asarray(ref_poses, float), np.asarray(poses, float)
-    err = se2.between(se2.between(ref_poses[i], ref_poses[j]), se2.between(poses[i], poses[j]))
-    return float(np.mean(np.hypot(err[:, 0], err[:, 1]))), float(np.degrees(np.mean(np.abs(err[:, 2]))))
+    t, r = relative_errors(np.asarray(poses, float), np.asarray(ref_poses, float), i, j)
+    return float(np.mean(t)), float(np.mean(r))
 
 
 def parabola_vertex(xs: Sequence[float], ys: Sequence[float]) -> float:

@@ -130,6 +130,12 @@ def ate(est, ref, align: bool = True) -> ATE:
                n=len(d), alignment=T)
 
 
+def relative_errors(est, ref, i, j) -> tuple[np.ndarray, np.ndarray]:
+    """|translation| (m) and |rotation| (deg) of ref(i→j)⁻¹ ∘ est(i→j) for the index pairs (i, j)."""
+    err = se2.between(se2.between(ref[i], ref[j]), se2.between(est[i], est[j]))
+    return np.hypot(err[:, 0], err[:, 1]), np.degrees(np.abs(se2.wrap_angle(err[:, 2])))
+
+
 def rpe(est, ref, delta: int = 1) -> RPE:
     """Relative pose error of matched poses over index offset ``delta`` (no alignment needed)."""
     est = np.asarray(est, dtype=float).reshape(-1, 3)
@@ -138,11 +144,8 @@ def rpe(est, ref, delta: int = 1) -> RPE:
         raise ValueError(f"rpe: estimate has {len(est)} poses, reference {len(ref)}")
     if delta < 1 or len(est) <= delta:
         raise ValueError(f"rpe: need more than delta={delta} poses, got {len(est)}")
-    e_rel = se2.between(est[:-delta], est[delta:])
-    r_rel = se2.between(ref[:-delta], ref[delta:])
-    err = se2.between(r_rel, e_rel)
-    t = np.hypot(err[:, 0], err[:, 1])
-    r = np.degrees(np.abs(se2.wrap_angle(err[:, 2])))
+    i = np.arange(len(est) - delta)
+    t, r = relative_errors(est, ref, i, i + delta)
     return RPE(trans_rmse=float(np.sqrt(np.mean(t * t))), trans_mean=float(t.mean()),
                trans_median=float(np.median(t)), trans_max=float(t.max()),
                rot_rmse_deg=float(np.sqrt(np.mean(r * r))), rot_mean_deg=float(r.mean()), n=len(t),
