@@ -138,3 +138,16 @@ def test_scale_grid():
     assert scale_grid(1.0, 0.5) == pytest.approx((0.99, 0.995, 1.0, 1.005, 1.01))
     with pytest.raises(ValueError, match="step"):
         scale_grid(0.2, 0.5)
+
+
+def test_a_log_without_loop_closures_is_a_clear_error(tmp_path, capsys):
+    """A corridor driven once closes no loop: nothing to tell drift from geometry, so no estimate."""
+    from rsm_graph.sim.simulate import SimConfig, simulate
+    from rsm_graph.sim.world import load_world
+
+    _, paths = simulate(load_world("corridor"), SimConfig(duration=15.0, movers=False), seed=1, out_dir=tmp_path)
+    out = tmp_path / "sensor.yaml"
+    assert cli(["calibrate", str(paths["log"]), "--out", str(out), "--no-progress"]) != 0
+    err = capsys.readouterr().err
+    assert "closed no loop" in err and "Traceback" not in err
+    assert not out.exists()
