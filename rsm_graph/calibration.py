@@ -179,10 +179,14 @@ def calibrate_beam_spacing(log_path, config, workers: int = 1, span: float | Non
     def evaluate(scales):
         jobs = [(log_path, _odometry_only(config, configured * s)) for s in scales]
         if workers > 1 and len(jobs) > 1:
-            from concurrent.futures import ProcessPoolExecutor
+            from .workers import spawn_pool
 
-            with ProcessPoolExecutor(min(workers, len(jobs))) as ex:
-                runs = list(ex.map(_run_one, jobs))
+            pool = spawn_pool(min(workers, len(jobs)))
+            try:
+                runs = pool.map(_run_one, jobs)
+            finally:
+                pool.terminate()  # an error or Ctrl-C here must not wait for the other runs to finish
+                pool.join()
         else:
             runs = [_run_one(j) for j in jobs]
         out = []

@@ -80,7 +80,6 @@ def _finite(d: dict) -> dict:
 
 def main(args) -> int:
     import json
-    import multiprocessing
     import sys
     from dataclasses import replace
 
@@ -97,6 +96,7 @@ def main(args) -> int:
     from ..pipeline import load_config, run_pipeline, write_outputs
     from ..sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory, score_trajectory
     from ..sim.simulate import read_labels
+    from ..workers import spawn_pool
 
     check_replaceable(args.out)  # a bad --out fails now, not after the two pipeline runs
     log = Path(args.log)
@@ -115,7 +115,7 @@ def main(args) -> int:
     # the baseline runs in a second process while this one runs the robust default (2 cores: half the time)
     pool = baseline = base = None
     if not args.no_baseline:
-        pool = multiprocessing.get_context("spawn").Pool(1)
+        pool = spawn_pool(1)
         baseline = pool.apply_async(run_trajectory, (str(log), args.config, BASELINE_OVERRIDES))
     if not args.no_progress:
         print(f"robust default pipeline on {log}" + ("" if args.no_baseline else
