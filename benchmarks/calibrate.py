@@ -51,7 +51,7 @@ def main() -> int:
         known = KNOWN.get(name)
         print(f"| {name} | {cal.configured_deg:.5f} | {cal.estimate_deg:.5f}"
               f"{' (edge)' if cal.at_edge else ''} | {'' if known is None else f'{known:.5f}'} | "
-              f"{stored:.3f} / {lowest:.3f} | {cal.drift_ratio:.2f}× | {cal.local_minima} | {sec:.0f} |")
+              f"{stored:.3f} / {lowest:.3f} | {cal.drift_ratio:.2f}× | {len(cal.minima_deg)} | {sec:.0f} |")
     return 0
 
 

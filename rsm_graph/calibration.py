@@ -19,7 +19,7 @@ The loop closures keep the reference's long-range geometry right even where its 
 reference run at the configured spacing suffices: on a simulated log whose stated spacing is 1 % too
 wide, the reference run at that wrong spacing still puts the least drift at the true one
 (tests/test_calibration.py). Single events (one dropped match, a torn reference) can move the drift as
-much as the spacing does; ``local_minima`` > 1 says so.
+much as the spacing does; more than one entry in ``minima_deg`` says so.
 """
 from __future__ import annotations
 
@@ -61,9 +61,10 @@ class SpacingCalibration:
     span_s: float
     points: tuple[DriftPoint, ...]  # every evaluated scale, sorted by scale
     at_edge: bool  # the best scale is the grid's first or last one: the true spacing may lie beyond it
-    local_minima: int  # of drift over the evaluated scales; more than one: discrete events (a dropped
-    #                    match, a torn reference) move the drift as much as the spacing does, so the
-    #                    estimate is uncertain by about the spread of those minima
+    #: spacings where the drift curve has a local minimum; more than one: discrete events (a dropped
+    #: match, a torn reference) move the drift as much as the spacing does, so the estimate is uncertain
+    #: by about their spread
+    minima_deg: tuple[float, ...]
 
     @property
     def drift_ratio(self) -> float:
@@ -202,13 +203,12 @@ def calibrate_beam_spacing(log_path, config, workers: int = 1, span: float | Non
     lowest = min(seen, key=seen.get)
     return SpacingCalibration(configured, configured * best, best, span, points,
                               at_edge=lowest in (min(coarse), max(coarse)),
-                              local_minima=count_local_minima([p.drift_m for p in points]))
+                              minima_deg=tuple(points[k].spacing_deg
+                                               for k in local_minima([p.drift_m for p in points])))
 
 
-def count_local_minima(values: Sequence[float]) -> int:
-    """Points lower than both neighbours (an end counts when lower than its one neighbour)."""
+def local_minima(values: Sequence[float]) -> list[int]:
+    """Indices of points lower than both neighbours (an end: lower than its one neighbour)."""
     v = list(values)
-    if len(v) < 2:
-        return len(v)
-    return sum(1 for k in range(len(v))
-               if (k == 0 or v[k] < v[k - 1]) and (k == len(v) - 1 or v[k] < v[k + 1]))
+    return [k for k in range(len(v))
+            if (k == 0 or v[k] < v[k - 1]) and (k == len(v) - 1 or v[k] < v[k + 1])]

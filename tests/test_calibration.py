@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rsm_graph import se2
-from rsm_graph.calibration import (calibrate_beam_spacing, count_local_minima, parabola_vertex, scale_grid, search_scales,
-                                   stored_spacing_deg, window_drift)
+from rsm_graph.calibration import (calibrate_beam_spacing, local_minima, parabola_vertex, scale_grid,
+                                   search_scales, stored_spacing_deg, window_drift)
 from rsm_graph.cli import main as cli
 from rsm_graph.errors import RsmError
 from rsm_graph.pipeline import PipelineConfig
@@ -100,7 +100,7 @@ def test_a_mis_stated_spacing_is_recovered_from_the_log_alone(office_log):
                                  report=lines.append)
     assert cal.configured_deg == pytest.approx(1.01)
     assert cal.estimate_deg == pytest.approx(1.0, abs=0.002)
-    assert not cal.at_edge and cal.local_minima == 1
+    assert not cal.at_edge and len(cal.minima_deg) == 1
     assert cal.drift_ratio > 1.5  # the stated spacing drifts clearly more than the best one
     assert len(cal.points) == 7 and len(lines) == 8  # reference + 5 coarse + 2 refinement runs
 
@@ -128,10 +128,10 @@ def test_calibrate_command_rejects_bad_arguments(office_log, tmp_path, capsys):
     assert not out.exists()
 
 
-def test_count_local_minima():
-    assert count_local_minima([3, 2, 1, 2, 3]) == 1
-    assert count_local_minima([3, 1, 2, 1.5, 3]) == 2
-    assert count_local_minima([1, 2, 3]) == 1  # at the end
+def test_local_minima():
+    assert local_minima([3, 2, 1, 2, 3]) == [2]
+    assert local_minima([3, 1, 2, 1.5, 3]) == [1, 3]
+    assert local_minima([1, 2, 3]) == [0]  # at the end
 
 
 def test_scale_grid():

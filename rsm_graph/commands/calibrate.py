@@ -4,15 +4,16 @@ from __future__ import annotations
 HELP = "estimate a log's beam spacing from its own scan matching (odometry-only drift against the loop-closed run)"
 DESCRIPTION = (
     "Runs the pipeline once with loop closures (the reference), then with loop closures off at the "
-    "configured beam spacing scaled by -2 %..+2 %, and reports the spacing whose odometry-only trajectory "
-    "drifts least from the reference. A wrong spacing stretches every scan's bearings; scan matching cannot "
+    "configured beam spacing scaled over a grid (default ±2 % in 0.5 % steps), and reports the spacing "
+    "whose odometry-only trajectory drifts least from the reference. A wrong spacing stretches every scan's bearings; scan matching cannot "
     "see that in its residuals, but the open-loop chain drifts several times more. Takes about a dozen "
     "pipeline runs; --workers runs them in parallel. With --out, writes the sensor section to put in the "
     "log's config.")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("log", metavar="LOG", help="input log: CARMEN .clf/.log(.gz), ROS1 .bag, ROS2 bag folder or .mcap")
+    parser.add_argument("log", metavar="LOG",
+                        help="input log: CARMEN .clf/.log(.gz), ROS1 .bag, ROS2 bag folder or .mcap")
     parser.add_argument("--config", metavar="FILE", help="YAML config (keys as in configs/default.yaml); its "
                                                           "beam_spacing_deg, if set, is the starting point")
     parser.add_argument("--workers", type=int, default=1, help="pipeline runs in parallel (processes)")
@@ -55,11 +56,9 @@ def main(args) -> int:
     if cal.at_edge:
         print(f"warning: the lowest drift is at the edge of the ±{args.range_pct:g} % grid; the spacing may lie "
               "beyond it (try a larger --range)", file=sys.stderr)
-    if cal.local_minima > 1:
-        lows = sorted(p.spacing_deg for k, p in enumerate(cal.points)
-                      if (k == 0 or p.drift_m < cal.points[k - 1].drift_m)
-                      and (k == len(cal.points) - 1 or p.drift_m < cal.points[k + 1].drift_m))
-        print(f"warning: the drift has {cal.local_minima} local minima ({', '.join(f'{x:.4f}°' for x in lows)}): "
+    if len(cal.minima_deg) > 1:
+        print(f"warning: the drift has {len(cal.minima_deg)} local minima "
+              f"({', '.join(f'{x:.4f}°' for x in cal.minima_deg)}): "
               "single events in the log move it as much as the spacing does, so the estimate is uncertain "
               "by about that spread", file=sys.stderr)
     if args.out:
