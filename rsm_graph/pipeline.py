@@ -270,14 +270,26 @@ class _Tracker:
         self.recent = (self.recent + [(float(stamp), kf, rel)])[-2:]
 
     def _match_best(self, pts, guesses):
-        """Match from the first guess; if that match is weak, also from the others; keep the best kept one."""
+        """Match from the first guess, and from each other guess that could lead elsewhere; keep the best
+        kept match (highest inlier ratio).
+
+        A later guess is skipped when the best match so far is good (kept, inlier ratio at least
+        ``auto_min_inlier_ratio``) and lies within ``auto_max_correction`` of it: matching from there would
+        end in the same place. A guess farther off is a second hypothesis and is matched too. On mit-csail
+        the wheel odometry once jumps by 70° while the constant-velocity prediction is right; against a long
+        local map the odometry guess finds a 90° wrong alignment with a passable inlier ratio, and stopping
+        there put a 90° error into the chain.
+        """
         best = None
+        max_xy, max_theta = self.cfg.matcher.auto_max_correction
         for n, guess in enumerate(guesses):
-            if n and best is not None and best[1].action != "drop" and \
-                    best[0].inlier_ratio >= self.cfg.matcher.auto_min_inlier_ratio:
-                break
             if n and any(np.allclose(guess, g, atol=1e-3) for g in guesses[:n]):
                 continue
+            if n and best is not None and best[1].action != "drop" and \
+                    best[0].inlier_ratio >= self.cfg.matcher.auto_min_inlier_ratio:
+                d = se2.between(se2.from_pose2(best[0].pose), guess)
+                if np.hypot(d[0], d[1]) <= max_xy and abs(d[2]) <= max_theta:
+                    continue
             match = self._match(pts, self.target, guess)
             decision = self._decide(match)
             if best is None or (decision.action != "drop" and
