@@ -20,6 +20,7 @@ keyframes:
   time: 10.0
 submap:
   keyframes: 5
+  keyframes_without_loops: 50
   voxel: 0.05
 nonkeyframes: match
 matcher: {}               # the front end's own defaults (rsm_graph.frontend.config.MatchConfig)

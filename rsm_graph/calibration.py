@@ -12,7 +12,9 @@ So the estimate needs no ground truth, only the log:
 
 1. run the full pipeline (loop closures on) once with the configured spacing: the reference;
 2. run odometry-only at spacing × s for a grid of scales s, and measure each run's drift against the
-   reference (mean translation error of the relative pose over windows of ``span`` seconds);
+   reference (mean translation error of the relative pose over windows of ``span`` seconds); these runs
+   keep the short local map of the loop-closed mode (``submap.keyframes``) so that per-match errors
+   accumulate;
 3. refine around the best grid scale and take the vertex of the parabola through the best three.
 
 The loop closures keep the reference's long-range geometry right even where its spacing is off, so one
@@ -138,9 +140,14 @@ def stored_spacing_deg(log_path, config) -> float:
 
 
 def _odometry_only(config, spacing_deg: float):
+    # the short local map of the loop-closed mode, not the long one odometry-only runs get by default:
+    # the long map keeps the chain from accumulating per-match errors, and accumulating them is what makes
+    # the drift a sensitive test of the spacing (on the simulated test log the long map puts the estimate
+    # at 1.0030° where the true spacing is 1°; the short one within 0.002°)
     return dataclasses.replace(
         config, sensor=dataclasses.replace(config.sensor, beam_spacing_deg=float(spacing_deg)),
-        loop_closure=dataclasses.replace(config.loop_closure, enabled=False))
+        loop_closure=dataclasses.replace(config.loop_closure, enabled=False),
+        submap=dataclasses.replace(config.submap, keyframes_without_loops=config.submap.keyframes))
 
 
 def _run_one(args):

@@ -168,6 +168,7 @@ class _Tracker:
         off = config.sensor.laser_offset
         self.laser_offset = None if off is None else np.array([off[0], off[1], np.radians(off[2])])
         lc = config.loop_closure
+        self.submap_keyframes = config.submap.keyframes if lc.enabled else config.submap.keyframes_without_loops
         self.loop_matcher = dataclasses.replace(
             config.matcher, search_window_xy=lc.search_window_xy,
             search_window_theta=float(np.radians(lc.search_window_theta)), search_resolution=lc.search_resolution)
@@ -350,7 +351,7 @@ class _Tracker:
         from .frontend.correspondences import prepare_target
 
         k = len(self.kfs) - 1
-        pts = self._submap(range(max(0, k - self.cfg.submap.keyframes + 1), k + 1), k)
+        pts = self._submap(range(max(0, k - self.submap_keyframes + 1), k + 1), k)
         self.target = prepare_target(pts, self.cfg.matcher) if len(pts) >= 3 else None
 
     # -- loop closures ----------------------------------------------------------------------------
@@ -366,7 +367,7 @@ class _Tracker:
                                         radius=radius, set_aside=self._failed)
         if not cands:
             return
-        source = self._submap(range(max(0, i - self.cfg.submap.keyframes + 1), i + 1), i)
+        source = self._submap(range(max(0, i - self.submap_keyframes + 1), i + 1), i)
         if len(source) < self.cfg.preprocess.min_points:
             return
         correcting = False

@@ -1,13 +1,14 @@
-"""The tracker's choice among initial guesses."""
+"""The tracker's choice among initial guesses, and the local map it matches new keyframes against."""
 from __future__ import annotations
 
+import itertools
 from types import SimpleNamespace
 
 import gtsam
 import numpy as np
 import pytest
 
-from rsm_graph.pipeline import _Tracker, load_config
+from rsm_graph.pipeline import _Tracker, load_config, run_pipeline, run_scans
 
 
 def _fake_match(theta: float, inlier_ratio: float):
@@ -56,3 +57,54 @@ def test_after_a_weak_first_match_the_second_guess_is_matched():
     tracker, calls = _tracker_with([_fake_match(0.0, 0.3), _fake_match(0.01, 0.7)])
     match, decision = tracker._match_best(np.zeros((30, 2)), [np.zeros(3), np.array([0.01, 0.0, 0.0])])
     assert len(calls) == 2 and decision.action == "keep" and match.inlier_ratio == 0.7
+
+
+@pytest.fixture(scope="module")
+def office_log(tmp_path_factory):
+    from rsm_graph.sim.simulate import SimConfig, simulate
+    from rsm_graph.sim.world import load_world
+
+    _, paths = simulate(load_world("office"), SimConfig(duration=30.0, movers=False), seed=3,
+                        out_dir=tmp_path_factory.mktemp("office"), name="o")
+    return paths["log"]
+
+
+@pytest.mark.parametrize("loops, expected", [(False, 12), (True, 3)])
+def test_the_local_map_is_long_only_without_loop_closures(office_log, monkeypatch, loops, expected):
+    sizes = []
+    original = _Tracker._submap
+
+    def recording(self, indices, frame):
+        if frame == indices[-1]:  # a map behind the newest keyframe (a loop target is centred on an old one)
+            sizes.append(len(indices))
+        return original(self, indices, frame)
+
+    monkeypatch.setattr(_Tracker, "_submap", recording)
+    cfg = load_config(overrides={"submap": {"keyframes": 3, "keyframes_without_loops": 12},
+                                 "loop_closure": {"enabled": loops}, "output": {"map": False, "png": False}})
+    res = run_pipeline(office_log, cfg, progress=False)
+    assert res.report["keyframes"] > 20
+    # the sequential target (and, with loops, the loop source) holds the last `expected` keyframes
+    assert max(sizes) == expected
+    assert sizes[:expected] == list(range(1, expected + 1))
+
+
+def test_open_loop_the_long_local_map_bounds_fr079_drift(shared_data, repo_root):
+    """fr079's first 430 s with loop closures off: matching each keyframe against the last 50 keyframes
+    instead of the last 5 almost halves the relation error (0.066 → 0.036 m when written)."""
+    from rsm_graph.io.relations import read_relations
+    from rsm_graph.io.scans import read_scans
+    from rsm_graph.metrics import relation_error
+
+    folder = shared_data / "radish" / "fr079"
+    rel = read_relations(folder / "fr079.relations")
+    errors = {}
+    for n in (5, 50):
+        cfg = load_config(repo_root / "configs" / "fr079.yaml",
+                          {"loop_closure": {"enabled": False}, "submap": {"keyframes_without_loops": n}})
+        scans = itertools.islice(read_scans(folder / "fr079.orig.bag"), 2000)
+        res = run_scans(scans, cfg)
+        errors[n] = relation_error(res.stamps, res.poses, rel)
+    assert errors[50].n_used == errors[5].n_used > 500
+    assert errors[50].trans_mean < 0.75 * errors[5].trans_mean, errors
+    assert errors[50].rot_mean_deg < 0.75 * errors[5].rot_mean_deg, errors
