@@ -36,7 +36,14 @@ class SubmapConfig:
 
 def merge(points: list[np.ndarray], poses: np.ndarray, frame_pose, voxel: float) -> np.ndarray:
     """Points of each keyframe (laser frame) mapped through its world pose into ``frame_pose``'s frame."""
-    frame_inv = se2.inverse(frame_pose)
-    parts = [se2.transform_points(se2.compose(frame_inv, p), pts) for pts, p in zip(points, poses)]
-    merged = np.concatenate(parts) if parts else np.zeros((0, 2))
+    if not len(points):
+        return np.zeros((0, 2))
+    # one vectorised transform for all keyframes: the long local map of odometry-only runs merges 50
+    # keyframes for every new one, and 50 small transforms cost more than the voxel grid
+    rel = se2.compose(se2.inverse(frame_pose), np.asarray(poses, dtype=float).reshape(-1, 3))
+    counts = [len(p) for p in points]
+    c, s = np.repeat(np.cos(rel[:, 2]), counts), np.repeat(np.sin(rel[:, 2]), counts)
+    tx, ty = np.repeat(rel[:, 0], counts), np.repeat(rel[:, 1], counts)
+    pts = np.concatenate(points)
+    merged = np.column_stack((c * pts[:, 0] - s * pts[:, 1] + tx, s * pts[:, 0] + c * pts[:, 1] + ty))
     return voxel_downsample(merged, voxel)

@@ -108,3 +108,18 @@ def test_open_loop_the_long_local_map_bounds_fr079_drift(shared_data, repo_root)
     assert errors[50].n_used == errors[5].n_used > 500
     assert errors[50].trans_mean < 0.75 * errors[5].trans_mean, errors
     assert errors[50].rot_mean_deg < 0.75 * errors[5].rot_mean_deg, errors
+
+
+def test_merge_maps_each_keyframe_through_its_own_pose():
+    from rsm_graph import se2
+    from rsm_graph.submap import merge
+
+    pts = [np.array([[1.0, 0.0], [2.0, 0.5]]), np.array([[0.0, 1.0]]), np.array([[3.0, -1.0], [1.0, 1.0]])]
+    poses = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, np.pi / 2], [-1.0, 0.5, -0.3]])
+    frame = np.array([0.5, -0.5, 0.7])
+    expected = np.concatenate([se2.transform_points(se2.between(frame, p), q) for q, p in zip(pts, poses)])
+    np.testing.assert_allclose(merge(pts, poses, frame, 0.0), expected, atol=1e-12)
+    # keyframe 1 at (1, 2) facing +y sees its point 1 m ahead, to its left: world (0, 2)
+    world = merge(pts, poses, np.zeros(3), 0.0)
+    np.testing.assert_allclose(world[2], [0.0, 2.0], atol=1e-12)
+    assert merge([], np.zeros((0, 3)), frame, 0.05).shape == (0, 2)
