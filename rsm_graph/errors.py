@@ -20,9 +20,15 @@ class InputError(RsmError, ValueError):
         self.path = str(path)
         self.line = line
         self.reason = message
+        self.what = what
         where = f"{self.path}:{line}" if line is not None and what == "line" else (
             f"{self.path} ({what} {line})" if line is not None else self.path)
         super().__init__(f"{where}: {message}")
+
+    def __reduce__(self):
+        # pickled with its constructor's arguments: an error raised in a worker process (calibration,
+        # demo) must reach the parent as itself, not break the pool on unpickling
+        return type(self), (self.path, self.reason, self.line, self.what)
 
 
 class ConfigError(RsmError, ValueError):
