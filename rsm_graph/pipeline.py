@@ -250,7 +250,13 @@ class _Tracker:
         """Initial guesses of kf_T_scan, best first: the previous scan's pose plus the odometry increment
         since it (odometry errors do not accumulate from the keyframe), then a constant-velocity
         prediction (wheel odometry freezes and then jumps on some robots; a pure odometry guess would
-        then start the matcher tens of degrees off)."""
+        then start the matcher tens of degrees off), then odometry from the keyframe.
+
+        Beside an odometry guess, the constant-velocity prediction needs scans less than a second apart, as
+        the de-skew's velocity does: across longer or clockless intervals it is no guess at all, and matched
+        as a second hypothesis (``_match_best``) it found wrong alignments on keyframe-only logs (the
+        SLAM-corrected csail log, which has no clock: ATE 0.18 → 0.79 m with loop closures off). Without
+        odometry it is the only motion prior and stays (one step per scan when there is no clock)."""
         kf_pose = self.est[-1]
         out = []
         recent = self._recent_poses()
@@ -258,7 +264,8 @@ class _Tracker:
             t1, p1 = recent[-1]
             if odom is not None and self.prev_odom is not None:
                 out.append(se2.between(kf_pose, se2.compose(p1, se2.between(self.prev_odom, odom))))
-            if len(recent) == 2 and recent[0][1] is not None:
+            if len(recent) == 2 and recent[0][1] is not None and (
+                    not out or (0 < t1 - recent[0][0] < 1.0 and 0 < stamp - t1 < 1.0)):
                 t0, p0 = recent[0]
                 scale = (stamp - t1) / (t1 - t0) if t1 > t0 else 1.0
                 step = se2.exp(min(scale, 3.0) * se2.log(se2.between(p0, p1)))

@@ -123,3 +123,33 @@ def test_merge_maps_each_keyframe_through_its_own_pose():
     world = merge(pts, poses, np.zeros(3), 0.0)
     np.testing.assert_allclose(world[2], [0.0, 2.0], atol=1e-12)
     assert merge([], np.zeros((0, 3)), frame, 0.05).shape == (0, 2)
+
+
+def _tracker_after_two_scans(t0: float, t1: float):
+    """Keyframe 0 at the origin; the last two scans at t0 and t1, 0.1 m apart along x; odometry agrees."""
+    tracker = _Tracker(load_config())
+    tracker.est = [np.zeros(3)]
+    tracker.recent = [(t0, 0, np.zeros(3)), (t1, 0, np.array([0.1, 0.0, 0.0]))]
+    tracker.prev_odom = np.array([0.1, 0.0, 0.0])
+    return tracker
+
+
+@pytest.mark.parametrize("t0, t1, stamp, with_cv", [
+    (0.0, 0.1, 0.2, True),     # a 10 Hz log: the constant-velocity guess is offered
+    (0.0, 1.5, 3.0, False),    # keyframe-only log, scans 1.5 s apart
+    (5.0, 5.0, 5.0, False),    # no clock (every stamp the same)
+])
+def test_constant_velocity_guess_only_across_short_intervals(t0, t1, stamp, with_cv):
+    tracker = _tracker_after_two_scans(t0, t1)
+    odom = np.array([0.25, 0.0, 0.0])  # odometry says 0.15 m since the last scan
+    guesses = tracker._guesses(stamp, odom, rel_odom=odom)
+    np.testing.assert_allclose(guesses[0], [0.25, 0.0, 0.0], atol=1e-12)
+    cv = [g for g in guesses if np.allclose(g, [0.2, 0.0, 0.0])]  # one more 0.1 m step
+    assert bool(cv) == with_cv, guesses
+
+
+def test_without_odometry_the_constant_velocity_guess_stays_even_without_a_clock():
+    tracker = _tracker_after_two_scans(5.0, 5.0)
+    tracker.prev_odom = None
+    guesses = tracker._guesses(5.0, None, rel_odom=None)
+    np.testing.assert_allclose(guesses[0], [0.2, 0.0, 0.0], atol=1e-12)
