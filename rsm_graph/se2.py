@@ -54,13 +54,14 @@ def between(a, b) -> np.ndarray:
 
 
 def transform_points(pose, points) -> np.ndarray:
-    """Map (N, 2) points from the pose's child frame into its parent frame: R p + t."""
+    """Map (N, 2) points from the pose's child frame into its parent frame: R p + t. ``pose`` is one
+    (3,) pose, or (N, 3) with one pose per point."""
     pose = np.asarray(pose, dtype=float)
     pts = np.asarray(points, dtype=float)
-    c, s = np.cos(pose[2]), np.sin(pose[2])
+    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
     out = np.empty_like(pts)
-    out[:, 0] = c * pts[:, 0] - s * pts[:, 1] + pose[0]
-    out[:, 1] = s * pts[:, 0] + c * pts[:, 1] + pose[1]
+    out[:, 0] = c * pts[:, 0] - s * pts[:, 1] + pose[..., 0]
+    out[:, 1] = s * pts[:, 0] + c * pts[:, 1] + pose[..., 1]
     return out
 
 

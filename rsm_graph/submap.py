@@ -41,9 +41,5 @@ def merge(points: list[np.ndarray], poses: np.ndarray, frame_pose, voxel: float)
     # one vectorised transform for all keyframes: the long local map of odometry-only runs merges 50
     # keyframes for every new one, and 50 small transforms cost more than the voxel grid
     rel = se2.compose(se2.inverse(frame_pose), np.asarray(poses, dtype=float).reshape(-1, 3))
-    counts = [len(p) for p in points]
-    c, s = np.repeat(np.cos(rel[:, 2]), counts), np.repeat(np.sin(rel[:, 2]), counts)
-    tx, ty = np.repeat(rel[:, 0], counts), np.repeat(rel[:, 1], counts)
-    pts = np.concatenate(points)
-    merged = np.column_stack((c * pts[:, 0] - s * pts[:, 1] + tx, s * pts[:, 0] + c * pts[:, 1] + ty))
-    return voxel_downsample(merged, voxel)
+    per_point = np.repeat(rel, [len(p) for p in points], axis=0)
+    return voxel_downsample(se2.transform_points(per_point, np.concatenate(points)), voxel)
