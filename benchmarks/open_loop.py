@@ -31,7 +31,7 @@ def _run(job):
     path, keyframes = job
     from rsm_graph import se2
     from rsm_graph.io.scans import read_scans
-    from rsm_graph.metrics import ate
+    from rsm_graph.metrics import ate, rpe
     from rsm_graph.pipeline import load_config, run_pipeline
 
     ref = np.array([se2.from_pose2(s.log_pose) for s in read_scans(path, check_stamps=False)])
@@ -39,9 +39,7 @@ def _run(job):
                                  "submap": {"keyframes_without_loops": keyframes},
                                  "output": {"map": False, "png": False}})
     poses = run_pipeline(path, cfg, progress=False).poses
-    i = np.arange(len(poses) - SPAN)
-    err = se2.between(se2.between(ref[i], ref[i + SPAN]), se2.between(poses[i], poses[i + SPAN]))
-    return ate(poses, ref).rmse, float(np.mean(np.hypot(err[:, 0], err[:, 1])))
+    return ate(poses, ref).rmse, rpe(poses, ref, SPAN).trans_mean
 
 
 def main() -> int:
