@@ -47,7 +47,7 @@ def main() -> int:
     ap.add_argument("--logs", default=",".join(LOGS))
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    from rsm_graph.submap import SubmapConfig
+    from rsm_graph.tracking.submap import SubmapConfig
 
     long = SubmapConfig().keyframes_without_loops
     folder = shared_data() / "radish-corrected"

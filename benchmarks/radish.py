@@ -95,17 +95,17 @@ def main(argv=None) -> int:
             res = run_pipeline(log, cfg, progress=False)
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             e = relation_error(res.stamps, res.poses, rel)
-            dur = res.report["duration_s"]
+            dur = res.report.duration_s
             open_loop = label.startswith("odom")
             bar = kum if open_loop else carto[0]
             vs = f"{e.trans_mean / bar:5.2f}x {'Kümmerle SM' if open_loop else 'Cartographer'}"
             if not open_loop:
                 vs += f", rot {e.rot_mean_deg / carto[1]:4.2f}x"
-            torn = res.report["torn_intervals"]
+            torn = res.report.torn_intervals
             if torn:   # where conflicting loop closures made the trajectory jump (backend/consistency.py)
-                vs += f"; torn {len(torn)}, max {max(t['translation_m'] for t in torn):.2f} m"
+                vs += f"; torn {len(torn)}, max {max(t.translation_m for t in torn):.2f} m"
             print(f"{name:10s} {label:20s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
-                  f"{e.rot_std_deg:5.3f} {res.report['loop_closures']['kept']:5d} {wall:7.1f} {cpu:7.1f} {dur / cpu:6.1f}  {vs}"
+                  f"{e.rot_std_deg:5.3f} {res.report.loop_closures.kept:5d} {wall:7.1f} {cpu:7.1f} {dur / cpu:6.1f}  {vs}"
                   f"{'' if e.n_missing == 0 else f'  ({e.n_missing} relations missing)'}", flush=True)
     return 0
 

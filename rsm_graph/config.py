@@ -1,4 +1,11 @@
-"""Typed configuration: frozen dataclasses built from plain dicts (YAML) and validated once, at the edge.
+"""The configuration of a run: its schema (:class:`PipelineConfig`, one frozen dataclass per section), the
+loader (:func:`load_config`) and the machinery that builds and validates them.
+
+The section classes live beside the code they configure (``tracking.preprocess.PreprocessConfig``,
+``frontend.config.MatchConfig``, ``backend.loop_closure.LoopClosureConfig``, …); the root schema below
+names them all, so this file is the one place that lists every config key.
+
+Typed configuration: frozen dataclasses built from plain dicts (YAML) and validated once, at the edge.
 
 Every config section is a frozen dataclass whose fields carry type hints. :func:`from_dict` builds one
 from a mapping and rejects unknown keys (listing the valid ones), wrong types and values outside a
@@ -17,7 +24,7 @@ import typing
 from pathlib import Path
 from typing import Any, Literal, Mapping, TypeVar, get_args, get_origin, get_type_hints
 
-from .errors import ConfigError
+from .errors import ConfigError, RsmError
 
 T = TypeVar("T")
 
@@ -188,3 +195,88 @@ def describe(cls, prefix: str = "") -> list[tuple[str, str, Any, str]]:
             default = None
         rows.append((key, _type_name(tp), default, f.metadata.get("help", "")))
     return rows
+
+
+# ---- the schema -----------------------------------------------------------------------------------
+
+from .backend.edge_policy import EdgePolicyConfig  # noqa: E402
+from .backend.loop_closure import LoopClosureConfig  # noqa: E402
+from .backend.odometry import OdometryConfig  # noqa: E402
+from .backend.optimize import BackendConfig  # noqa: E402
+from .frontend.config import MatchConfig  # noqa: E402
+from .tracking.keyframes import KeyframeConfig  # noqa: E402
+from .tracking.preprocess import PreprocessConfig  # noqa: E402
+from .tracking.submap import SubmapConfig  # noqa: E402
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputConfig:
+    map_resolution: float = dataclasses.field(default=0.05, metadata=dict(
+        positive=True, help="metres per occupancy-grid cell"))
+    map: bool = dataclasses.field(default=True, metadata=dict(help="write map.pgm + map.yaml"))
+    png: bool = dataclasses.field(default=True, metadata=dict(
+        help="write trajectory.png (map, trajectory, loop closures)"))
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorConfig:
+    """Facts about the log's sensors (the only things a per-log config may state)."""
+    scan_topic: str | None = dataclasses.field(default=None, metadata=dict(
+        help="bag topic or CARMEN laser message to read (null: found automatically)"))
+    odom_topic: str | None = dataclasses.field(default=None, metadata=dict(
+        help="bag odometry topic (null: automatic)"))
+    beam_spacing_deg: float | None = dataclasses.field(default=None, metadata=dict(
+        positive=True, help="override the stored beam spacing in degrees (null: as stored in the log)"))
+    range_max: float | None = dataclasses.field(default=None, metadata=dict(
+        positive=True, help="override the stored maximum range in metres (readings at/above it mean no return)"))
+    laser_offset: tuple[float, float, float] | None = dataclasses.field(default=None, metadata=dict(
+        help="override base_T_laser as [x m, y m, theta deg] (null: from the log, e.g. /tf_static)"))
+    scan_duration: float | None = dataclasses.field(default=None, metadata=dict(
+        min=0.0, help="seconds from a scan's first to its last beam; scans with a duration > 0 are de-skewed "
+                      "with the laser's velocity (wheel odometry, else the front end's last motion); null: as "
+                      "the log records it (ROS time_increment; CARMEN logs and many old bags record none); "
+                      "0: no de-skewing"))
+    check_stamps: bool = dataclasses.field(default=True, metadata=dict(
+        help="reject a log whose scan stamps repeat or go backwards; false for logs without a usable clock "
+             "(some SLAM-corrected CARMEN logs), which are then taken in file order"))
+
+
+def _section(cls, what: str):
+    return dataclasses.field(default_factory=cls, metadata=dict(help=what))
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineConfig:
+    sensor: SensorConfig = _section(SensorConfig, "sensor facts of the log")
+    preprocess: PreprocessConfig = _section(PreprocessConfig, "scan preprocessing")
+    keyframes: KeyframeConfig = _section(KeyframeConfig, "keyframe selection")
+    submap: SubmapConfig = _section(SubmapConfig, "local submap for matching")
+    nonkeyframes: Literal["match", "interpolate"] = dataclasses.field(default="match", metadata=dict(
+        help="match: every scan is matched to the keyframe submap; interpolate: non-keyframe poses come from "
+             "odometry between the optimised keyframes (faster, less accurate)"))
+    matcher: MatchConfig = _section(MatchConfig, "scan matcher (front end)")
+    odometry: OdometryConfig = _section(OdometryConfig, "wheel-odometry factors")
+    edge_policy: EdgePolicyConfig = _section(EdgePolicyConfig, "edge policy")
+    loop_closure: LoopClosureConfig = _section(LoopClosureConfig, "loop closures")
+    backend: BackendConfig = _section(BackendConfig, "optimiser and kernel")
+    output: OutputConfig = _section(OutputConfig, "output files")
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None) -> PipelineConfig:
+    """The defaults, updated by the YAML file at ``path`` (validated: unknown keys / bad types are errors)."""
+    data = load_yaml(path) if path is not None else {}
+    if overrides:
+        data = _deep_update(data, overrides)
+    try:
+        return from_dict(PipelineConfig, data)
+    except RsmError as exc:
+        if path is None:
+            raise
+        raise type(exc)(f"{path}: {exc}") from None
+
+
+def _deep_update(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _deep_update(out.get(k) or {}, v) if isinstance(v, dict) else v
+    return out

@@ -8,7 +8,7 @@ import pytest
 
 from rsm_graph import se2
 from rsm_graph.backend.loop_closure import LoopClosureConfig, candidates, drift_covariance, mahalanobis2, verify
-from rsm_graph.pipeline import odometry_interpolate
+from rsm_graph.tracking.trajectory import odometry_interpolate
 
 
 def _circle(n=100, radius=5.0):
@@ -54,18 +54,20 @@ def test_candidates_set_aside_skip_failed_places_and_move_on_to_the_next_nearest
 
 
 def test_tracker_sets_failed_loop_candidates_aside_for_retry_after_metres(monkeypatch):
-    """The pipeline remembers failed candidates and forgets them after ``retry_after`` metres of path."""
-    import rsm_graph.pipeline as P
-    from rsm_graph.pipeline import load_config
+    """The loop closer remembers failed candidates and forgets them after ``retry_after`` metres of path."""
+    import rsm_graph.backend.loop_closure as loop_closure
+    from rsm_graph.backend.graph import PoseGraph
+    from rsm_graph.config import load_config
+    from rsm_graph.pipeline import loop_closer
 
-    tracker = P._Tracker(load_config(overrides={"loop_closure": {"retry_after": 3.0}}))
+    cfg = load_config(overrides={"loop_closure": {"retry_after": 3.0}})
+    closer = loop_closer(SimpleNamespace(graph=PoseGraph(), map_keyframes=5), cfg)
     seen = []
-    monkeypatch.setattr(P.loop_closure, "candidates", lambda *a, **k: seen.append(dict(k["set_aside"])) or [])
-    monkeypatch.setattr(P.loop_closure, "search_extent", lambda *a: (4.0, 1.5))
-    tracker.est = [np.zeros(3)] * 40
-    tracker.travelled = [0.3 * n for n in range(40)]
-    tracker._failed = {3: 8.0, 7: 10.5}  # failed when the path was 8.0 m and 10.5 m long
-    tracker._close_loops(39)             # here, 11.7 m: 3 failed 3.7 m ago and is a candidate again
+    monkeypatch.setattr(loop_closure, "candidates", lambda *a, **k: seen.append(dict(k["set_aside"])) or [])
+    monkeypatch.setattr(loop_closure, "search_extent", lambda *a: (4.0, 1.5))
+    keyframes = SimpleNamespace(poses=[np.zeros(3)] * 40, travelled=[0.3 * n for n in range(40)])
+    closer.set_aside = {3: 8.0, 7: 10.5}  # failed when the path was 8.0 m and 10.5 m long
+    assert closer.search(39, keyframes) is None  # here, 11.7 m: 3 failed 3.7 m ago and is a candidate again
     assert seen == [{7: 10.5}]
 def _match(pose, cov=np.diag([1e-4, 1e-4, 1e-5]), inlier=0.9, converged=True, degenerate=False):
     import gtsam
@@ -124,7 +126,7 @@ def test_degenerate_loop_is_rejected_or_kept_only_across_its_weak_direction():
 
 
 def test_fuse_takes_the_weak_direction_from_odometry_and_ignores_gross_odometry_errors():
-    from rsm_graph.pipeline import fuse
+    from rsm_graph.tracking.motion import fuse
 
     match = np.array([0.30, 0.00, 0.00])
     corridor = np.diag([1.0, 1e-6, 1e-8])  # the match cannot see x (along the corridor)

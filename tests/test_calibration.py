@@ -11,7 +11,7 @@ from rsm_graph.calibration import (calibrate_beam_spacing, local_minima, parabol
                                    search_scales, stored_spacing_deg, window_drift)
 from rsm_graph.cli import main as cli
 from rsm_graph.errors import RsmError
-from rsm_graph.pipeline import PipelineConfig
+from rsm_graph.config import PipelineConfig
 
 
 def _line(n=201, speed=1.0, yaw_rate=0.0, scale=1.0):

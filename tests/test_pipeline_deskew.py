@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from rsm_graph.io.scan import make_scan
-from rsm_graph.pipeline import load_config, run_scans
+from rsm_graph.config import load_config
+from rsm_graph.pipeline import run_scans
 from rsm_graph.sim.geometry import box_segments, raycast
 
 OMEGA = 1.0       # rad/s, turning in place

@@ -1,7 +1,7 @@
 """Voxel downsampling: one centroid per occupied cell, cells in lexicographic (x, y) order."""
 import numpy as np
 
-from rsm_graph.preprocess import voxel_downsample
+from rsm_graph.tracking.preprocess import voxel_downsample
 
 
 def _brute_force(points, voxel):
@@ -43,7 +43,7 @@ def _swept_scan(world_points, velocity, duration):
 
 
 def test_deskew_undoes_a_rotation_during_the_sweep_exactly():
-    from rsm_graph.preprocess import deskew
+    from rsm_graph.tracking.preprocess import deskew
 
     rng = np.random.default_rng(1)
     world = rng.uniform(-8, 8, size=(181, 2))
@@ -53,7 +53,7 @@ def test_deskew_undoes_a_rotation_during_the_sweep_exactly():
 
 
 def test_deskew_with_translation_is_first_order_accurate():
-    from rsm_graph.preprocess import deskew
+    from rsm_graph.tracking.preprocess import deskew
 
     world = np.random.default_rng(2).uniform(-8, 8, size=(181, 2))
     swept, times = _swept_scan(world, (1.5, -0.3, 0.8), 0.03)
@@ -65,12 +65,12 @@ def test_deskew_with_translation_is_first_order_accurate():
 
 def test_scan_points_deskews_to_mid_sweep():
     from rsm_graph.io.scan import make_scan
-    from rsm_graph.preprocess import PreprocessConfig, deskew
+    from rsm_graph.tracking.preprocess import PreprocessConfig, deskew
 
     ranges = np.linspace(2.0, 6.0, 11)
     scan = make_scan(0.0, ranges, -np.pi / 2, np.pi / 10, 0.1, 30.0)
     cfg = PreprocessConfig()
-    from rsm_graph.preprocess import scan_points as plain
+    from rsm_graph.tracking.preprocess import scan_points as plain
     still = plain(scan, cfg)
     moved = plain(scan, cfg, velocity=(0.0, 0.0, 2.0), duration=0.1)
     # first beam at −50 ms, the middle beam at 0 (unchanged), the last at +50 ms

@@ -13,7 +13,8 @@ from rsm_graph import se2
 from rsm_graph.atomic import OUTPUT_MARKER
 from rsm_graph.cli import main as cli
 from rsm_graph.errors import ConfigError, RsmError
-from rsm_graph.pipeline import PipelineConfig, load_config, run_pipeline
+from rsm_graph.config import PipelineConfig, load_config
+from rsm_graph.pipeline import run_pipeline
 
 NO_PICTURES = "output:\n  map: false\n  png: false\n"
 
@@ -142,7 +143,7 @@ def test_missing_log_is_a_clear_error(tmp_path, capsys):
 def test_other_optimizers_run_the_pipeline(short_log, optimizer):
     cfg = load_config(overrides={"output": {"map": False, "png": False}, "backend": {"optimizer": optimizer}})
     res = run_pipeline(short_log, cfg, progress=False)
-    assert res.report["backend"]["optimizer"] == optimizer and res.report["backend"]["fallback"] is None
+    assert res.report.backend.optimizer == optimizer and res.report.backend.fallback is None
     assert np.all(np.isfinite(res.poses)) and len(res.poses) == 150
 
 
@@ -153,9 +154,9 @@ def test_indeterminant_system_falls_back_to_the_front_end_estimate(short_log, mo
         raise BackendError("the pose graph is under-constrained (GTSAM: indeterminant linear system)")
 
     cfg = load_config(overrides={"output": {"map": False, "png": False}})
-    monkeypatch.setattr("rsm_graph.pipeline.optimize", fail)
+    monkeypatch.setattr("rsm_graph.backend.loop_closer.optimize", fail)
     res = run_pipeline(short_log, cfg, progress=False)
-    assert "under-constrained" in res.report["backend"]["fallback"]
+    assert "under-constrained" in res.report.backend.fallback
     initial = np.array([res.graph.nodes[k] for k in sorted(res.graph.nodes)])
     np.testing.assert_array_equal(res.keyframe_poses, initial)
     strict = load_config(overrides={"output": {"map": False, "png": False}, "backend": {"fallback_to_initial": False}})
@@ -174,23 +175,23 @@ def test_corridor_log_uses_odometry_along_the_corridor(tmp_path):
                           out_dir=tmp_path, name="c")
     res = run_pipeline(paths["log"], load_config(overrides={"output": {"map": False, "png": False}}),
                        progress=False)
-    edges = res.report["edges"]
-    assert edges["keyframe_matches"]["degenerate"] >= 0.9 * (res.report["keyframes"] - 1)
+    edges = res.report.edges
+    assert edges.keyframe_matches.degenerate >= 0.9 * (res.report.keyframes - 1)
     _, gt = read_tum(paths["gt"])
     est = ate(res.poses, gt).rmse
     odo = ate(log.odom, log.truth).rmse
     # the matches pin the lateral position and heading, odometry the position along the corridor
     assert est < 1.5 * odo + 0.05, (est, odo)
-    assert res.report["keyframes"] > 20  # the robot drove ~25 m: keyframes must follow the odometry
+    assert res.report.keyframes > 20  # the robot drove ~25 m: keyframes must follow the odometry
 
 
 def test_torn_intervals_reach_the_report_and_a_warning(short_log, tmp_path, monkeypatch, capsys):
-    import rsm_graph.pipeline as pipeline
+    import rsm_graph.backend.loop_closer as loop_closer
     from rsm_graph.backend.consistency import TornInterval
 
     # the short slice has no tear of its own (see above); stand in one found by the real check's interface
     tear = TornInterval(1, 2, {"match": 900.0, "odometry": 40.0}, 0.42, 3.0)
-    monkeypatch.setattr(pipeline, "torn_intervals", lambda graph, keys, poses, thr: [tear])
+    monkeypatch.setattr(loop_closer, "torn_intervals", lambda graph, keys, poses, thr: [tear])
     out = tmp_path / "out"
     cfg = tmp_path / "c.yaml"
     cfg.write_text(NO_PICTURES)

@@ -8,7 +8,10 @@ import gtsam
 import numpy as np
 import pytest
 
-from rsm_graph.pipeline import _Tracker, load_config, run_pipeline, run_scans
+from rsm_graph.config import load_config
+from rsm_graph.pipeline import run_pipeline, run_scans
+from rsm_graph.tracking.motion import MotionPrior
+from rsm_graph.tracking.tracker import Tracker, best_match
 
 
 def _fake_match(theta: float, inlier_ratio: float):
@@ -16,46 +19,49 @@ def _fake_match(theta: float, inlier_ratio: float):
                            inlier_ratio=inlier_ratio, degenerate=False, weak_direction=None, converged=True)
 
 
-def _tracker_with(outcomes):
-    """A tracker whose matcher returns ``outcomes[k]`` for the k-th guess it is started from."""
-    tracker = _Tracker(load_config())
+def _matcher_with(outcomes):
+    """A matcher that returns ``outcomes[k]`` for the k-th guess it is started from, and those guesses."""
     calls = []
 
-    def match(pts, target, guess, config=None, initial_search=None):
+    def match(guess):
         calls.append(np.asarray(guess, dtype=float))
         return outcomes[len(calls) - 1]
 
-    tracker._match = match
-    return tracker, calls
+    return match, calls
+
+
+def _best_match(outcomes, guesses):
+    match, calls = _matcher_with(outcomes)
+    return best_match(guesses, match, load_config()), calls
 
 
 def test_a_far_second_guess_is_matched_even_after_a_good_match_and_the_better_one_wins():
     # wheel odometry jumped: its guess (first) lands on a wrong alignment 90° off with a passable inlier
     # ratio; the constant-velocity guess (second) is 1.5 rad away and finds the right one
-    tracker, calls = _tracker_with([_fake_match(np.pi / 2, 0.55), _fake_match(0.02, 0.8)])
-    match, decision = tracker._match_best(np.zeros((30, 2)), [np.array([0.0, 0.0, 1.5]), np.zeros(3)])
+    (match, decision), calls = _best_match([_fake_match(np.pi / 2, 0.55), _fake_match(0.02, 0.8)],
+                                           [np.array([0.0, 0.0, 1.5]), np.zeros(3)])
     assert len(calls) == 2
     assert decision.action == "keep" and match.pose.theta() == pytest.approx(0.02)
 
 
 def test_the_first_match_is_kept_when_it_is_better_than_the_far_guess():
-    tracker, calls = _tracker_with([_fake_match(0.01, 0.8), _fake_match(1.2, 0.6)])
-    match, _ = tracker._match_best(np.zeros((30, 2)), [np.zeros(3), np.array([0.0, 0.0, 1.2])])
+    (match, _), calls = _best_match([_fake_match(0.01, 0.8), _fake_match(1.2, 0.6)],
+                                    [np.zeros(3), np.array([0.0, 0.0, 1.2])])
     assert len(calls) == 2
     assert match.pose.theta() == pytest.approx(0.01)
 
 
 def test_a_guess_the_good_match_already_covers_is_not_matched_again():
     # auto_max_correction is (0.3 m, 0.1 rad): a second guess 0.04 rad from the match ends in the same place
-    tracker, calls = _tracker_with([_fake_match(0.01, 0.8), _fake_match(0.0, 0.9)])
-    match, _ = tracker._match_best(np.zeros((30, 2)), [np.zeros(3), np.array([0.1, 0.0, 0.05])])
+    (match, _), calls = _best_match([_fake_match(0.01, 0.8), _fake_match(0.0, 0.9)],
+                                    [np.zeros(3), np.array([0.1, 0.0, 0.05])])
     assert len(calls) == 1
     assert match.inlier_ratio == 0.8
 
 
 def test_after_a_weak_first_match_the_second_guess_is_matched():
-    tracker, calls = _tracker_with([_fake_match(0.0, 0.3), _fake_match(0.01, 0.7)])
-    match, decision = tracker._match_best(np.zeros((30, 2)), [np.zeros(3), np.array([0.01, 0.0, 0.0])])
+    (match, decision), calls = _best_match([_fake_match(0.0, 0.3), _fake_match(0.01, 0.7)],
+                                           [np.zeros(3), np.array([0.01, 0.0, 0.0])])
     assert len(calls) == 2 and decision.action == "keep" and match.inlier_ratio == 0.7
 
 
@@ -72,18 +78,18 @@ def office_log(tmp_path_factory):
 @pytest.mark.parametrize("loops, expected", [(False, 12), (True, 3)])
 def test_the_local_map_is_long_only_without_loop_closures(office_log, monkeypatch, loops, expected):
     sizes = []
-    original = _Tracker._submap
+    original = Tracker.local_map
 
     def recording(self, indices, frame):
         if frame == indices[-1]:  # a map behind the newest keyframe (a loop target is centred on an old one)
             sizes.append(len(indices))
         return original(self, indices, frame)
 
-    monkeypatch.setattr(_Tracker, "_submap", recording)
+    monkeypatch.setattr(Tracker, "local_map", recording)
     cfg = load_config(overrides={"submap": {"keyframes": 3, "keyframes_without_loops": 12},
                                  "loop_closure": {"enabled": loops}, "output": {"map": False, "png": False}})
     res = run_pipeline(office_log, cfg, progress=False)
-    assert res.report["keyframes"] > 20
+    assert res.report.keyframes > 20
     # the sequential target (and, with loops, the loop source) holds the last `expected` keyframes
     assert max(sizes) == expected
     assert sizes[:expected] == list(range(1, expected + 1))
@@ -112,7 +118,7 @@ def test_open_loop_the_long_local_map_bounds_fr079_drift(shared_data, repo_root)
 
 def test_merge_maps_each_keyframe_through_its_own_pose():
     from rsm_graph import se2
-    from rsm_graph.submap import merge
+    from rsm_graph.tracking.submap import merge
 
     pts = [np.array([[1.0, 0.0], [2.0, 0.5]]), np.array([[0.0, 1.0]]), np.array([[3.0, -1.0], [1.0, 1.0]])]
     poses = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, np.pi / 2], [-1.0, 0.5, -0.3]])
@@ -125,13 +131,16 @@ def test_merge_maps_each_keyframe_through_its_own_pose():
     assert merge([], np.zeros((0, 3)), frame, 0.05).shape == (0, 2)
 
 
-def _tracker_after_two_scans(t0: float, t1: float):
-    """Keyframe 0 at the origin; the last two scans at t0 and t1, 0.1 m apart along x; odometry agrees."""
-    tracker = _Tracker(load_config())
-    tracker.est = [np.zeros(3)]
-    tracker.recent = [(t0, 0, np.zeros(3)), (t1, 0, np.array([0.1, 0.0, 0.0]))]
-    tracker.prev_odom = np.array([0.1, 0.0, 0.0])
-    return tracker
+KEYFRAME_POSES = [np.zeros(3)]  # keyframe 0 at the origin
+
+
+def _prior_after_two_scans(t0: float, t1: float) -> MotionPrior:
+    """The last two scans at t0 and t1 on keyframe 0, 0.1 m apart along x; odometry agrees."""
+    prior = MotionPrior()
+    prior.remember(t0, 0, np.zeros(3))
+    prior.remember(t1, 0, np.array([0.1, 0.0, 0.0]))
+    prior.prev_odom = np.array([0.1, 0.0, 0.0])
+    return prior
 
 
 @pytest.mark.parametrize("t0, t1, stamp, with_cv", [
@@ -140,16 +149,16 @@ def _tracker_after_two_scans(t0: float, t1: float):
     (5.0, 5.0, 5.0, False),    # no clock (every stamp the same)
 ])
 def test_constant_velocity_guess_only_across_short_intervals(t0, t1, stamp, with_cv):
-    tracker = _tracker_after_two_scans(t0, t1)
+    prior = _prior_after_two_scans(t0, t1)
     odom = np.array([0.25, 0.0, 0.0])  # odometry says 0.15 m since the last scan
-    guesses = tracker._guesses(stamp, odom, rel_odom=odom)
+    guesses = prior.guesses(stamp, odom, odom, KEYFRAME_POSES)
     np.testing.assert_allclose(guesses[0], [0.25, 0.0, 0.0], atol=1e-12)
     cv = [g for g in guesses if np.allclose(g, [0.2, 0.0, 0.0])]  # one more 0.1 m step
     assert bool(cv) == with_cv, guesses
 
 
 def test_without_odometry_the_constant_velocity_guess_stays_even_without_a_clock():
-    tracker = _tracker_after_two_scans(5.0, 5.0)
-    tracker.prev_odom = None
-    guesses = tracker._guesses(5.0, None, rel_odom=None)
+    prior = _prior_after_two_scans(5.0, 5.0)
+    prior.prev_odom = None
+    guesses = prior.guesses(5.0, None, None, KEYFRAME_POSES)
     np.testing.assert_allclose(guesses[0], [0.2, 0.0, 0.0], atol=1e-12)

@@ -32,7 +32,7 @@ def _default_text(value) -> str:
 
 def config_reference(cls=None) -> str:
     from rsm_graph.config import describe
-    from rsm_graph.pipeline import PipelineConfig
+    from rsm_graph.config import PipelineConfig
 
     lines = ["| key | type | default | meaning |", "|---|---|---|---|"]
     for key, tp, default, help_text in describe(cls or PipelineConfig):
@@ -78,7 +78,7 @@ def test_config_reference_is_generated_from_the_code():
 
 def test_every_config_key_named_in_the_readme_exists():
     from rsm_graph.config import describe
-    from rsm_graph.pipeline import PipelineConfig
+    from rsm_graph.config import PipelineConfig
 
     keys = {k for k, *_ in describe(PipelineConfig)}
     sections = {k.split(".")[0] for k in keys}
@@ -108,7 +108,7 @@ def test_readme_yaml_examples_are_valid_configs():
     import yaml
 
     from rsm_graph.config import from_dict
-    from rsm_graph.pipeline import PipelineConfig
+    from rsm_graph.config import PipelineConfig
     from rsm_graph.sim.simulate import SimConfig
 
     blocks = re.findall(r"```yaml\n(.*?)```", _readme(), flags=re.S)

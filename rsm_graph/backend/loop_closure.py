@@ -129,12 +129,17 @@ def mahalanobis2(predicted, measured, covariance) -> float:
     return float(err @ np.linalg.solve(covariance, err))
 
 
+#: why a loop closure was rejected (``LoopDecision.code``)
+REASONS = ("not_converged", "degenerate", "inlier_ratio", "gate")
+
+
 @dataclass(frozen=True)
 class LoopDecision:
     accepted: bool
-    reason: str
+    reason: str  # for people
     chi2: float = float("nan")
     covariance: np.ndarray | None = None  # the loop edge's covariance when accepted
+    code: str = "accepted"  # "accepted" or one of REASONS
 
 
 def verify(match, predicted, path_length: float, config: LoopClosureConfig,
@@ -148,16 +153,18 @@ def verify(match, predicted, path_length: float, config: LoopClosureConfig,
     pose = se2.from_pose2(match.pose)
     cov = np.asarray(match.covariance, dtype=float)
     if not (match.converged and np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))):
-        return LoopDecision(False, "match did not converge")
+        return LoopDecision(False, "match did not converge", code="not_converged")
     if match.degenerate:
         d = getattr(match, "weak_direction", None)
         if degenerate_sigma is None or d is None or not np.all(np.isfinite(d)):
-            return LoopDecision(False, "degenerate match")
+            return LoopDecision(False, "degenerate match", code="degenerate")
         d = np.asarray(d, dtype=float) / np.linalg.norm(d)
         cov = cov + degenerate_sigma ** 2 * np.outer(d, d)
     if not match.inlier_ratio >= config.min_inlier_ratio:
-        return LoopDecision(False, f"inlier ratio {match.inlier_ratio:.2f} < {config.min_inlier_ratio}")
+        return LoopDecision(False, f"inlier ratio {match.inlier_ratio:.2f} < {config.min_inlier_ratio}",
+                            code="inlier_ratio")
     chi2 = mahalanobis2(predicted, pose, cov + drift_covariance(path_length, config))
     if not chi2 <= gate_threshold(config):
-        return LoopDecision(False, f"Mahalanobis gate: chi2 {chi2:.1f} > {gate_threshold(config):.1f}", chi2)
+        return LoopDecision(False, f"Mahalanobis gate: chi2 {chi2:.1f} > {gate_threshold(config):.1f}", chi2,
+                            code="gate")
     return LoopDecision(True, "accepted", chi2, 0.5 * (cov + cov.T))

@@ -59,6 +59,7 @@ class OptimizeResult:
     final_error: float
     seconds: float
     factor_weights: np.ndarray | None = None  # GNC weights per factor (1 inlier … 0 outlier)
+    edge_weights: np.ndarray | None = None  # the same per graph edge, in graph.edges order
 
 
 def _is_indeterminant(exc: Exception) -> bool:
@@ -109,8 +110,10 @@ def optimize(graph: PoseGraph, config: BackendConfig, initial: np.ndarray | None
                 "the pose graph is under-constrained (GTSAM: indeterminant linear system); "
                 "the log may have gaps with neither odometry nor matchable scans") from None
         raise
+    edge_weights = None if weights is None else weights[[k for k, kind in enumerate(kinds) if kind != "prior"]]
     return OptimizeResult(keys, values_to_array(result, keys), config.optimizer, int(iterations),
-                          float(initial_error), float(fg.error(result)), time.perf_counter() - t0, weights)
+                          float(initial_error), float(fg.error(result)), time.perf_counter() - t0, weights,
+                          edge_weights)
 
 
 def _lm(fg, values, config: BackendConfig):

@@ -44,16 +44,16 @@ def _companions(log: Path) -> dict[str, Path]:
     return paths
 
 
-def _summary_lines(report: dict, scores: dict, detection, persistence_only, out: Path) -> list[str]:
-    lc = report["loop_closures"]
-    kfm = report["edges"]["keyframe_matches"]
-    nkf = report["edges"]["nonkeyframe_matches"]
+def _summary_lines(report, scores: dict, detection, persistence_only, out: Path) -> list[str]:
+    lc = report.loop_closures
+    kfm = report.edges.keyframe_matches
+    nkf = report.edges.nonkeyframe_matches
     lines = [
-        f"scans {report['scans']} ({report['duration_s']:.0f} s of log), keyframes {report['keyframes']}, "
-        f"pipeline {report['timings_s']['total']:.1f} s",
-        f"loop closures: tried {lc['tried']}, accepted {lc['accepted']}, kept {lc['kept']}",
-        f"keyframe matches: kept {kfm['kept']}, dropped {kfm['dropped']}, inflated {kfm['inflated']}, "
-        f"degenerate {kfm['degenerate']} (other scans: dropped {nkf['dropped']}, inflated {nkf['inflated']})",
+        f"scans {report.scans} ({report.duration_s:.0f} s of log), keyframes {report.keyframes}, "
+        f"pipeline {report.timings_s['total']:.1f} s",
+        f"loop closures: tried {lc.tried}, accepted {lc.accepted}, kept {lc.kept}",
+        f"keyframe matches: kept {kfm.kept}, dropped {kfm.dropped}, inflated {kfm.inflated}, "
+        f"degenerate {kfm.degenerate} (other scans: dropped {nkf.dropped}, inflated {nkf.inflated})",
         "",
         f"{'against ground truth':34s} {'ATE rmse':>9s} {'ATE max':>8s} {'relations (mean)':>22s}",
     ]

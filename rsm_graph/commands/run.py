@@ -32,20 +32,20 @@ def main(args) -> int:
     result = run_pipeline(args.log, config, progress=not args.no_progress)
     out = write_outputs(result, args.out)
     r = result.report
-    lc = r["loop_closures"]
-    kfm = r["edges"]["keyframe_matches"]
-    print(f"{r['scans']} scans, {r['keyframes']} keyframes; matches kept {kfm['kept']}, dropped "
-          f"{kfm['dropped']}, inflated {kfm['inflated']}, degenerate {kfm['degenerate']}; loop closures "
-          f"tried {lc['tried']}, accepted {lc['accepted']}, kept {lc['kept']} (removed: {lc['removed_conflicting']} "
-          f"contradicting each other, {lc['removed_after_optimization']} after the optimisation); "
-          f"{r['timings_s']['total']:.1f} s", file=sys.stdout)
-    torn = r["torn_intervals"]
+    lc = r.loop_closures
+    kfm = r.edges.keyframe_matches
+    print(f"{r.scans} scans, {r.keyframes} keyframes; matches kept {kfm.kept}, dropped "
+          f"{kfm.dropped}, inflated {kfm.inflated}, degenerate {kfm.degenerate}; loop closures "
+          f"tried {lc.tried}, accepted {lc.accepted}, kept {lc.kept} (removed: {lc.removed_conflicting} "
+          f"contradicting each other, {lc.removed_after_optimization} after the optimisation); "
+          f"{r.timings_s['total']:.1f} s", file=sys.stdout)
+    torn = r.torn_intervals
     if torn:
-        worst = max(torn, key=lambda t: t["translation_m"])
+        worst = max(torn, key=lambda t: t.translation_m)
         print(f"warning: the optimum departs from both the scan match and the odometry at {len(torn)} keyframe "
-              f"interval(s) (conflicting loop closures; largest {worst['translation_m']:.2f} m at stamp "
-              f"{worst['stamp']:.3f}); report.json lists them under torn_intervals", file=sys.stderr)
-    if r["backend"]["fallback"]:
-        print(f"warning: {r['backend']['fallback']}", file=sys.stderr)
+              f"interval(s) (conflicting loop closures; largest {worst.translation_m:.2f} m at stamp "
+              f"{worst.stamp:.3f}); report.json lists them under torn_intervals", file=sys.stderr)
+    if r.backend.fallback:
+        print(f"warning: {r.backend.fallback}", file=sys.stderr)
     print(f"outputs in {out}")
     return 0

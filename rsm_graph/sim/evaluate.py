@@ -108,7 +108,7 @@ def score_trajectory(stamps, poses, gt_stamps, gt, relations) -> dict:
 def run_trajectory(log_path: str, config_path: str | None = None, overrides: dict | None = None):
     """Run the pipeline (config file + ``overrides``) without writing outputs: (stamps, poses, report).
 
-    Plain arrays and dicts only, so that it can run in a worker process.
+    Arrays and the frozen report only (picklable), so that it can run in a worker process.
     """
     from ..pipeline import load_config, run_pipeline
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import se2
+from .. import se2
 from .preprocess import voxel_downsample
 
 

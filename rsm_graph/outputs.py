@@ -2,7 +2,7 @@
 report.json — assembled in a temporary folder that replaces the target only when everything is written."""
 from __future__ import annotations
 
-import json
+import dataclasses
 import time
 from pathlib import Path
 
@@ -22,6 +22,7 @@ def graph_for_g2o(result):
 
 
 def write_all(result, out_dir) -> Path:
+    """Write every output file of ``result`` (a pipeline RunResult) into ``out_dir``."""
     from .io.g2o import write_g2o
     from .io.tum import write_tum
 
@@ -48,8 +49,9 @@ def write_all(result, out_dir) -> Path:
             kf = result.keyframe_poses
             plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories={"estimate": result.poses},
                                 loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
-                                title=Path(result.report.get("log") or "run").name)
-        report = dict(result.report)
-        report["timings_s"] = dict(report["timings_s"], outputs=round(time.perf_counter() - t0, 4))
-        write_text(tmp / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+                                title=Path(result.report.log or "run").name)
+        report = result.report
+        report = dataclasses.replace(report, timings_s=dict(report.timings_s,
+                                                            outputs=round(time.perf_counter() - t0, 4)))
+        write_text(tmp / "report.json", report.to_json())
     return out_dir

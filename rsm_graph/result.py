@@ -1,0 +1,151 @@
+"""What a run returns: :class:`RunResult` (poses, graph, keyframes) and its typed :class:`RunReport`.
+
+The report is what report.json holds (``RunReport.to_json``): counts of scans, keyframes and edges, what
+the edge policy did to the matches, histograms of the match quality, the loop closures (with reason codes
+for the rejected ones), the optimiser's outcome, torn intervals and timings. Code reads it by attribute.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MatchCounts:
+    """What the edge policy did with the matches (backend.edge_policy.ACTIONS)."""
+    kept: int
+    dropped: int
+    inflated: int
+    degenerate: int
+
+    @classmethod
+    def of(cls, actions: dict) -> "MatchCounts":
+        return cls(actions["keep"], actions["drop"], actions["inflate"], actions["degenerate"])
+
+
+@dataclass(frozen=True)
+class EdgeCounts:
+    match: int
+    odometry: int
+    loop: int
+    keyframe_matches: MatchCounts
+    nonkeyframe_matches: MatchCounts
+
+
+@dataclass(frozen=True)
+class Histogram:
+    bin_edges: tuple
+    counts: tuple
+
+    @classmethod
+    def of(cls, values, bins) -> "Histogram":
+        v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+        counts, edges = np.histogram(v, bins=bins)
+        return cls(tuple(float(e) for e in edges), tuple(int(c) for c in counts))
+
+
+@dataclass(frozen=True)
+class LoopClosureReport:
+    tried: int
+    accepted: int
+    rejected: dict  # reason code (backend.loop_closure.REASONS) → count
+    removed_conflicting: int
+    removed_after_optimization: int
+    kept: int
+    intermediate_optimizations: int
+    stamp_pairs: tuple  # ((stamp of the old keyframe, stamp of the new one), ...) of the kept ones
+
+
+@dataclass(frozen=True)
+class BackendReport:
+    optimizer: str
+    kernel: str
+    iterations: int | None
+    initial_error: float | None
+    final_error: float | None
+    fallback: str | None  # why the front-end estimate was kept, or None
+
+
+@dataclass(frozen=True)
+class TornReport:
+    """A keyframe interval the optimum tears apart (backend.consistency.TornInterval)."""
+    keyframes: tuple
+    stamp: float
+    chi2: dict
+    translation_m: float
+    rotation_deg: float
+
+
+@dataclass(frozen=True)
+class RunReport:
+    log: str
+    scans: int
+    keyframes: int
+    duration_s: float
+    skipped_scans: int
+    edges: EdgeCounts
+    inlier_ratio_histogram: Histogram
+    log10_condition_number_histogram: Histogram
+    loop_closures: LoopClosureReport
+    backend: BackendReport
+    torn_intervals: tuple  # of TornReport
+    timings_s: dict  # stage → seconds
+    config: dict  # the run's config as plain data
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    stamps: np.ndarray  # (N,) every input scan
+    poses: np.ndarray  # (N, 3) world_T_laser at each stamp
+    keyframe_stamps: np.ndarray
+    keyframe_poses: np.ndarray
+    keyframe_indices: np.ndarray  # index of each keyframe in the scan stream
+    graph: object  # backend.graph.PoseGraph
+    report: RunReport
+    loop_closures: tuple  # ((keyframe j, keyframe i), ...) accepted and kept
+    keyframe_scans: tuple  # the keyframes' Scan objects (for the occupancy map)
+    config: object  # config.PipelineConfig
+
+
+def build_report(tracker, closer, solution, config, source: str, timings: dict) -> RunReport:
+    """The report of a finished run from the tracker's and the loop closer's records."""
+    from .config import to_dict
+
+    st, ls, g = tracker.stats, closer.stats, tracker.graph
+    kfs, stamps = tracker.keyframes, tracker.scans.stamps
+    ratios = st.inlier_ratios + ls.inlier_ratios
+    cond = np.log10(np.maximum(np.asarray(st.condition_numbers + ls.condition_numbers, dtype=float), 1.0))
+    loops = closer.kept()
+    res = solution.result
+    torn = closer.torn(solution.poses)
+    seconds = dict(timings, read=timings["read"] + st.read_s, matching=timings["matching"] + st.matching_s,
+                   optimization=timings["optimization"] + ls.optimization_s)
+    return RunReport(
+        log=source, scans=len(stamps), keyframes=len(kfs),
+        duration_s=float(stamps[-1] - stamps[0]) if stamps else 0.0,
+        skipped_scans=st.skipped_scans,
+        edges=EdgeCounts(g.count("match"), g.count("odometry"), g.count("loop"),
+                         MatchCounts.of(st.actions), MatchCounts.of(st.nonkeyframe_actions)),
+        inlier_ratio_histogram=Histogram.of(ratios, np.linspace(0, 1, 11)),
+        log10_condition_number_histogram=Histogram.of(cond, np.arange(0, 7)),
+        loop_closures=LoopClosureReport(
+            ls.tried, ls.accepted, dict(sorted(ls.rejected.items())), solution.removed_conflicting,
+            solution.removed_after_optimization, len(loops), ls.optimizations,
+            tuple((kfs[j].stamp, kfs[i].stamp) for j, i in loops)),
+        backend=BackendReport(config.backend.optimizer, config.backend.kernel,
+                              None if res is None else res.iterations, None if res is None else res.initial_error,
+                              None if res is None else res.final_error, solution.fallback),
+        # see backend/consistency.py: where conflicting loop closures made the trajectory jump
+        torn_intervals=tuple(TornReport((t.i, t.j), kfs[t.j].stamp, t.chi2, round(t.translation_m, 4),
+                                        round(t.rotation_deg, 3)) for t in torn),
+        timings_s={k: round(v, 4) for k, v in seconds.items()},
+        config=to_dict(config))

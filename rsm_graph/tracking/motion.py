@@ -1,0 +1,85 @@
+"""The motion prior of the tracker: where the next scan probably is, and how fast the laser moves.
+
+The tracker remembers the last two scans as (stamp, keyframe, kf_T_scan) rather than as world poses,
+because loop-closure optimisations move the keyframes; world poses are recomputed from the keyframe
+estimates when needed. From them and the wheel odometry come the initial guesses of the next match and
+the laser's velocity for de-skewing. :func:`fuse` combines a match with odometry for one scan.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import se2
+
+
+class MotionPrior:
+    """The last two scans' relative poses, the previous odometry and the last matched kf_T_scan."""
+
+    def __init__(self):
+        self.last_rel = np.zeros(3)  # last matched kf_T_scan (guess when a log has no odometry)
+        self.prev_odom = None
+        self.recent: list = []  # (stamp, keyframe, kf_T_scan or None if unmatched) of the last two scans
+
+    def remember(self, stamp, kf: int, rel) -> None:
+        self.recent = (self.recent + [(float(stamp), kf, rel)])[-2:]
+
+    def recent_poses(self, keyframe_poses) -> list:
+        """(stamp, world pose or None) of the last two scans, recomputed from (keyframe, relative pose):
+        loop optimisations move the keyframes."""
+        return [(t, None if rel is None else se2.compose(keyframe_poses[k], rel)) for t, k, rel in self.recent]
+
+    def velocity(self, stamp: float, odom, last_stamp: float | None, keyframe_poses) -> np.ndarray | None:
+        """The laser's velocity (vx, vy, ω; laser frame, per second) over the interval ending at this scan:
+        from wheel odometry when it covers the interval, else the front end's motion between the last two
+        scans (constant velocity); None across gaps of a second or more, where neither says much."""
+        if odom is not None and self.prev_odom is not None and last_stamp is not None:
+            dt = stamp - last_stamp
+            return np.array(se2.log_between_one(self.prev_odom, odom)) / dt if 0 < dt < 1.0 else None
+        recent = self.recent_poses(keyframe_poses)
+        if len(recent) == 2 and recent[0][1] is not None and recent[1][1] is not None:
+            dt = recent[1][0] - recent[0][0]
+            if 0 < dt < 1.0 and stamp - recent[1][0] < 1.0:
+                return np.array(se2.log_between_one(recent[0][1], recent[1][1])) / dt
+        return None
+
+    def guesses(self, stamp, odom, rel_odom, keyframe_poses) -> list:
+        """Initial guesses of kf_T_scan, best first: the previous scan's pose plus the odometry increment
+        since it (odometry errors do not accumulate from the keyframe), then a constant-velocity
+        prediction (wheel odometry freezes and then jumps on some robots; a pure odometry guess would
+        then start the matcher tens of degrees off), then odometry from the keyframe.
+
+        Beside an odometry guess, the constant-velocity prediction needs scans less than a second apart, as
+        the de-skew's velocity does: across longer or clockless intervals it is no guess at all, and matched
+        as a second hypothesis it can find a wrong alignment on logs that hold only keyframes. Without
+        odometry it is the only motion prior and stays (one step per scan when there is no clock)."""
+        kf_pose = keyframe_poses[-1]
+        out = []
+        recent = self.recent_poses(keyframe_poses)
+        if recent and recent[-1][1] is not None:
+            t1, p1 = recent[-1]
+            if odom is not None and self.prev_odom is not None:
+                out.append(se2.between(kf_pose, se2.compose(p1, se2.between(self.prev_odom, odom))))
+            if len(recent) == 2 and recent[0][1] is not None and (
+                    not out or (0 < t1 - recent[0][0] < 1.0 and 0 < stamp - t1 < 1.0)):
+                t0, p0 = recent[0]
+                scale = (stamp - t1) / (t1 - t0) if t1 > t0 else 1.0
+                step = se2.exp(min(scale, 3.0) * se2.log(se2.between(p0, p1)))
+                out.append(se2.between(kf_pose, se2.compose(p1, step)))
+        if rel_odom is not None:
+            out.append(rel_odom)
+        return out or [self.last_rel]
+
+
+def fuse(match_rel, match_cov, odom_rel, odom_cov, gate: float = 16.27) -> np.ndarray:
+    """Information-weighted combination of a non-keyframe's match and its odometry (both kf_T_scan).
+
+    The single-node version of what the graph does for keyframes: where the match is weak (a degenerate
+    corridor match, inflated along its weak direction) odometry fills in; where it is confident it wins.
+    Odometry that disagrees beyond the χ² ``gate`` (3 dof, 99.9 %) is a gross error and is ignored.
+    """
+    d = se2.log(se2.between(match_rel, odom_rel))  # odometry in the match's tangent space
+    s = match_cov + odom_cov
+    if not d @ np.linalg.solve(s, d) <= gate:
+        return np.asarray(match_rel, dtype=float)
+    gain = match_cov @ np.linalg.inv(s)  # Kalman gain of the odometry "measurement"
+    return se2.compose(match_rel, se2.exp(gain @ d))

@@ -1,0 +1,210 @@
+"""The tracker: every scan matched against the local map of the newest keyframes; keyframes and the
+sequential edges of the pose graph.
+
+All poses are of the *laser* frame (world_T_laser). Every scan is matched against the local map (submap)
+of the last few keyframes, in the frame of the newest keyframe; a scan far enough from that keyframe
+(distance / angle / time) becomes a keyframe and its match a graph edge, beside the wheel-odometry edge.
+A non-keyframe scan keeps its match to the keyframe (:mod:`.trajectory`).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import se2
+from ..backend import edge_policy, odometry
+from ..backend.graph import PoseGraph
+from .keyframes import is_keyframe
+from .motion import MotionPrior, fuse
+from .preprocess import scan_points, voxel_downsample
+from .submap import merge
+from .trajectory import ScanRecords
+
+
+@dataclass
+class Keyframe:
+    scan_index: int
+    stamp: float
+    odom: np.ndarray | None  # world_T_laser by odometry
+    points: np.ndarray  # preprocessed laser-frame points
+    scan: object  # the Scan (for the occupancy map)
+
+
+@dataclass
+class TrackingStats:
+    actions: dict = field(default_factory=lambda: {a: 0 for a in edge_policy.ACTIONS})
+    nonkeyframe_actions: dict = field(default_factory=lambda: {a: 0 for a in edge_policy.ACTIONS})
+    inlier_ratios: list = field(default_factory=list)
+    condition_numbers: list = field(default_factory=list)
+    skipped_scans: int = 0  # too few points to match
+    read_s: float = 0.0
+    matching_s: float = 0.0
+
+
+class Tracker:
+    """Scans in (:meth:`add_scan`); keyframes, their front-end poses and the sequential edges out.
+
+    ``poses`` are the keyframes' current estimates (front end, moved by :meth:`set_poses` after a
+    loop-closure optimisation), ``travelled`` the path length at each keyframe, ``graph`` the pose graph
+    the loop closer adds to, ``scans`` where every scan hangs on the keyframe chain.
+    """
+
+    def __init__(self, config):
+        self.cfg = config
+        self.keyframes: list[Keyframe] = []
+        self.poses: list[np.ndarray] = []
+        self.travelled: list[float] = []
+        self.graph = PoseGraph()
+        self.stats = TrackingStats()
+        self.scans = ScanRecords()
+        self.motion = MotionPrior()
+        self.target = None  # prepared local map of the newest keyframe
+        off = config.sensor.laser_offset
+        self.laser_offset = None if off is None else np.array([off[0], off[1], np.radians(off[2])])
+        self.map_keyframes = config.submap.keyframes if config.loop_closure.enabled \
+            else config.submap.keyframes_without_loops
+
+    def add_scan(self, scan) -> int | None:
+        """Track one scan; returns the index of the keyframe it became, else None."""
+        t0 = time.perf_counter()
+        odom = None
+        if scan.odom is not None:
+            odom = se2.compose(se2.from_pose2(scan.odom), self.laser_offset
+                               if self.laser_offset is not None else se2.from_pose2(scan.laser_offset))
+        pts = self._points(scan, odom)
+        n = len(self.scans)
+        self.stats.read_s += time.perf_counter() - t0
+        usable = len(pts) >= self.cfg.preprocess.min_points
+        if not usable:
+            self.stats.skipped_scans += 1
+        if not self.keyframes:
+            self.scans.add(scan.stamp, odom, -1, None)
+            if usable:
+                self._new_keyframe(n, scan, pts, odom, None, None)
+                self.motion.remember(scan.stamp, 0, np.zeros(3))
+                return 0
+            return None
+        t0 = time.perf_counter()
+        last = self.keyframes[-1]
+        rel_odom = None if odom is None or last.odom is None else se2.between(last.odom, odom)
+        guesses = self.motion.guesses(scan.stamp, odom, rel_odom, self.poses)
+        want_kf = is_keyframe(guesses[0], scan.stamp - last.stamp, self.cfg.keyframes)
+        match, decision, rel = None, None, None
+        if usable and (want_kf or self.cfg.nonkeyframes == "match" or rel_odom is None):
+            match, decision = best_match(guesses, lambda guess: self._match(pts, guess), self.cfg)
+            if decision.action != "drop":
+                # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
+                # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
+                rel = se2.from_pose2(match.pose)
+                if rel_odom is not None:
+                    rel = fuse(rel, decision.covariance, rel_odom, odometry.covariance(rel_odom, self.cfg.odometry))
+                self.motion.last_rel = rel
+                want_kf = is_keyframe(rel, scan.stamp - last.stamp, self.cfg.keyframes)
+        self.motion.prev_odom = odom
+        self.motion.remember(scan.stamp, len(self.keyframes) - 1, rel)
+        self.stats.matching_s += time.perf_counter() - t0
+        if want_kf and usable:
+            self.scans.add(scan.stamp, odom, len(self.keyframes), np.zeros(3))
+            self._new_keyframe(n, scan, pts, odom, match, decision, rel_odom, rel)
+            self.stats.actions[decision.action if decision else "drop"] += 1
+            return len(self.keyframes) - 1
+        self.scans.add(scan.stamp, odom, len(self.keyframes) - 1, rel)
+        if decision is not None:
+            self.stats.nonkeyframe_actions[decision.action] += 1
+        return None
+
+    def _points(self, scan, odom) -> np.ndarray:
+        """The scan's preprocessed points, de-skewed when its sweep has a duration."""
+        duration = scan.duration if self.cfg.sensor.scan_duration is None else self.cfg.sensor.scan_duration
+        last_stamp = self.scans.stamps[-1] if len(self.scans) else None
+        velocity = self.motion.velocity(float(scan.stamp), odom, last_stamp, self.poses) if duration > 0 else None
+        return voxel_downsample(scan_points(scan, self.cfg.preprocess, velocity, duration), self.cfg.preprocess.voxel)
+
+    def _match(self, pts, guess):
+        from ..frontend.matcher import match_scans
+
+        res = match_scans(pts, self.target, initial_guess=guess, config=self.cfg.matcher)
+        self.stats.inlier_ratios.append(float(res.inlier_ratio))
+        self.stats.condition_numbers.append(float(res.condition_number))
+        return res
+
+    def _new_keyframe(self, n, scan, pts, odom, match, decision, rel_odom=None, rel=None) -> None:
+        k = len(self.keyframes)
+        if k == 0:
+            pose = odom if odom is not None else np.zeros(3)
+            self.travelled.append(0.0)
+        else:
+            if rel is None:
+                rel = rel_odom if rel_odom is not None else self.motion.last_rel
+            pose = se2.compose(self.poses[-1], rel)
+            self.travelled.append(self.travelled[-1] + float(np.hypot(rel[0], rel[1])))
+        self.keyframes.append(Keyframe(n, float(scan.stamp), odom, pts, scan))
+        self.poses.append(pose)
+        self.graph.add_node(k, pose)
+        if k > 0:
+            self._add_sequential_edges(k, match, decision, rel_odom)
+        self._build_target()
+
+    def _add_sequential_edges(self, k, match, decision, rel_odom) -> None:
+        if decision is not None and decision.action != "drop":
+            self.graph.add_edge(k - 1, k, se2.from_pose2(match.pose), decision.covariance, "match")
+        if rel_odom is not None:
+            self.graph.add_edge(k - 1, k, rel_odom, odometry.covariance(rel_odom, self.cfg.odometry), "odometry")
+        elif decision is None or decision.action == "drop":
+            # no odometry and no usable match: a very weak factor keeps the graph connected
+            self.graph.add_edge(k - 1, k, se2.between(self.poses[k - 1], self.poses[k]),
+                                odometry.missing_covariance(self.cfg.odometry), "odometry")
+
+    def local_map(self, indices, frame: int) -> np.ndarray:
+        """The points of keyframes ``indices`` merged in keyframe ``frame``'s frame (current estimates)."""
+        return merge([self.keyframes[i].points for i in indices], np.array([self.poses[i] for i in indices]),
+                     self.poses[frame], self.cfg.submap.voxel)
+
+    def _build_target(self) -> None:
+        from ..frontend.correspondences import prepare_target
+
+        k = len(self.keyframes) - 1
+        pts = self.local_map(range(max(0, k - self.map_keyframes + 1), k + 1), k)
+        self.target = prepare_target(pts, self.cfg.matcher) if len(pts) >= 3 else None
+
+    def set_poses(self, poses) -> None:
+        """Move the keyframes to new estimates (rows in keyframe order), e.g. after a loop-closure
+        optimisation, and rebuild the local map the next scan is matched against."""
+        self.poses = [p for p in poses]
+        self._build_target()
+
+    def scan_poses(self, kf_poses: np.ndarray) -> np.ndarray:
+        """A pose for every scan given optimised keyframe poses (see :mod:`.trajectory`)."""
+        return self.scans.poses(self.keyframes, kf_poses)
+
+
+def best_match(guesses, match, config):
+    """(MatchResult, EdgeDecision) of the best match among those started from ``guesses`` (best first):
+    ``match(guess)`` matches the scan from one guess, ``config`` is the PipelineConfig (matcher, edge policy).
+
+    The scan is matched from the first guess, and from each other guess that could lead elsewhere; the
+    kept match with the highest inlier ratio wins. A later guess is skipped when the best match so far is
+    good (kept, inlier ratio at least ``auto_min_inlier_ratio``) and lies within ``auto_max_correction`` of
+    it: matching from there would end in the same place. A guess farther off is a second hypothesis and is
+    matched too: when the wheel odometry jumps, a match from its guess can find a wrong alignment with a
+    passable inlier ratio, while the constant-velocity guess leads to the right one.
+    """
+    best = None
+    max_xy, max_theta = config.matcher.auto_max_correction
+    for n, guess in enumerate(guesses):
+        if n and any(np.allclose(guess, g, atol=1e-3) for g in guesses[:n]):
+            continue
+        if n and best is not None and best[1].action != "drop" and \
+                best[0].inlier_ratio >= config.matcher.auto_min_inlier_ratio:
+            d = se2.between(se2.from_pose2(best[0].pose), guess)
+            if np.hypot(d[0], d[1]) <= max_xy and abs(d[2]) <= max_theta:
+                continue
+        m = match(guess)
+        decision = edge_policy.decide(se2.from_pose2(m.pose), m.covariance, m.inlier_ratio, m.degenerate,
+                                      m.weak_direction, m.converged, config.edge_policy)
+        if best is None or (decision.action != "drop" and
+                            (best[1].action == "drop" or m.inlier_ratio > best[0].inlier_ratio)):
+            best = (m, decision)
+    return best
