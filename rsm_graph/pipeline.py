@@ -38,7 +38,11 @@ def run_pipeline(log_path, config: PipelineConfig | None = None, progress: bool 
 
 
 def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: str = "") -> RunResult:
-    """Run the pipeline on an iterable of :class:`~rsm_graph.io.scan.Scan` (see :func:`run_pipeline`)."""
+    """Run the pipeline on an iterable of :class:`~rsm_graph.io.scan.Scan` (see :func:`run_pipeline`);
+    the sensor facts of ``config.sensor`` replace those the scans were read with."""
+    from .io.scans import with_sensor_facts
+
+    scans = with_sensor_facts(scans, config.sensor.laser_offset, config.sensor.scan_duration)
     timings = dict(read=0.0, matching=0.0, loop_closure=0.0, optimization=0.0, poses=0.0)
     t_start = time.perf_counter()
     tracker = Tracker(config)

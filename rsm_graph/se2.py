@@ -93,6 +93,14 @@ def log(pose) -> np.ndarray:
     return np.stack([vx, vy, w], axis=-1)
 
 
+def canonical(p) -> np.ndarray:
+    """One pose (x, y, θ) with θ wrapped into (-π, π] as atan2(sin θ, cos θ): the form every pose takes
+    where it enters the library (a scan's odometry, a match), bit for bit the angle ``gtsam.Pose2``
+    returns after storing θ as its rotation's (cos θ, sin θ)."""
+    x, y, th = (float(v) for v in np.asarray(p, dtype=float).reshape(3))
+    return np.array([x, y, math.atan2(math.sin(th), math.cos(th))])
+
+
 def to_pose2(p):
     """(x, y, θ) or an existing Pose2 → ``gtsam.Pose2``."""
     import gtsam

@@ -69,11 +69,11 @@ def test_tracker_sets_failed_loop_candidates_aside_for_retry_after_metres(monkey
     closer.set_aside = {3: 8.0, 7: 10.5}  # failed when the path was 8.0 m and 10.5 m long
     assert closer.search(39, keyframes) is None  # here, 11.7 m: 3 failed 3.7 m ago and is a candidate again
     assert seen == [{7: 10.5}]
-def _match(pose, cov=np.diag([1e-4, 1e-4, 1e-5]), inlier=0.9, converged=True, degenerate=False):
-    import gtsam
 
-    return SimpleNamespace(pose=gtsam.Pose2(*pose), covariance=cov, inlier_ratio=inlier, converged=converged,
-                           degenerate=degenerate)
+
+def _match(pose, cov=np.diag([1e-4, 1e-4, 1e-5]), inlier=0.9, converged=True, degenerate=False):
+    return SimpleNamespace(pose=np.asarray(pose, dtype=float), covariance=cov, inlier_ratio=inlier,
+                           converged=converged, degenerate=degenerate)
 
 
 def test_verify_accepts_consistent_and_gates_inconsistent_matches():
@@ -121,7 +121,7 @@ def test_degenerate_loop_is_rejected_or_kept_only_across_its_weak_direction():
     assert kept.accepted
     assert kept.covariance[0, 0] == pytest.approx(1e-4 + 1.0)
     assert kept.covariance[1, 1] == pytest.approx(1e-4) and kept.covariance[2, 2] == pytest.approx(1e-5)
-    m.pose = __import__("gtsam").Pose2(1.0, 1.2, 0.0)  # 6 drift sigmas across the corridor: still gated
+    m.pose = np.array([1.0, 1.2, 0.0])  # 6 drift sigmas across the corridor: still gated
     assert not verify(m, pred, 20.0, cfg, degenerate_sigma=1.0).accepted
 
 

@@ -26,13 +26,14 @@ def test_covariance_order_through_a_gtsam_between_factor():
     # the corridor is along x: the x variance must dominate, as GTSAM reads it (x, y, θ)
     assert cov[0, 0] > 100 * cov[1, 1]
     model = gtsam.noiseModel.Gaussian.Covariance(cov)
-    factor = gtsam.BetweenFactorPose2(0, 1, r.pose, model)
+    pose = gtsam.Pose2(*r.pose)
+    factor = gtsam.BetweenFactorPose2(0, 1, pose, model)
     for axis in range(3):
         delta = np.zeros(3)
         delta[axis] = 1e-3
         values = gtsam.Values()
         values.insert(0, gtsam.Pose2())
-        values.insert(1, r.pose.retract(delta))
+        values.insert(1, pose.retract(delta))
         expected = 0.5 * delta @ np.linalg.solve(cov, delta)
         assert factor.error(values) == pytest.approx(expected, rel=1e-6)
     # a perturbation along x whitens like 1/sigma_x for a diagonal covariance in the same order

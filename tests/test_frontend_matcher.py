@@ -109,9 +109,7 @@ def test_result_fields_and_types():
     s = seed_scene()
     r = match_scans(s.source, s.target, (0.3, -0.1, 0.2))
     assert isinstance(r, MatchResult)
-    import gtsam
-
-    assert isinstance(r.pose, gtsam.Pose2)
+    assert isinstance(r.pose, np.ndarray) and r.pose.shape == (3,)
     assert r.covariance.shape == (3, 3) and np.all(np.linalg.eigvalsh(r.covariance) > 0)
     assert r.weights.shape == (len(s.source),) and r.dynamic.dtype == bool
     assert 0 <= r.inlier_ratio <= 1 and r.iterations >= 1 and len(r.cost_history) >= 1

@@ -4,7 +4,6 @@ from __future__ import annotations
 import itertools
 from types import SimpleNamespace
 
-import gtsam
 import numpy as np
 import pytest
 
@@ -15,7 +14,7 @@ from rsm_graph.tracking.tracker import Tracker, best_match
 
 
 def _fake_match(theta: float, inlier_ratio: float):
-    return SimpleNamespace(pose=gtsam.Pose2(0.0, 0.0, theta), covariance=np.eye(3) * 1e-4,
+    return SimpleNamespace(pose=np.array([0.0, 0.0, theta]), covariance=np.eye(3) * 1e-4,
                            inlier_ratio=inlier_ratio, degenerate=False, weak_direction=None, converged=True)
 
 
@@ -41,14 +40,14 @@ def test_a_far_second_guess_is_matched_even_after_a_good_match_and_the_better_on
     (match, decision), calls = _best_match([_fake_match(np.pi / 2, 0.55), _fake_match(0.02, 0.8)],
                                            [np.array([0.0, 0.0, 1.5]), np.zeros(3)])
     assert len(calls) == 2
-    assert decision.action == "keep" and match.pose.theta() == pytest.approx(0.02)
+    assert decision.action == "keep" and match.pose[2] == pytest.approx(0.02)
 
 
 def test_the_first_match_is_kept_when_it_is_better_than_the_far_guess():
     (match, _), calls = _best_match([_fake_match(0.01, 0.8), _fake_match(1.2, 0.6)],
                                     [np.zeros(3), np.array([0.0, 0.0, 1.2])])
     assert len(calls) == 2
-    assert match.pose.theta() == pytest.approx(0.01)
+    assert match.pose[2] == pytest.approx(0.01)
 
 
 def test_a_guess_the_good_match_already_covers_is_not_matched_again():

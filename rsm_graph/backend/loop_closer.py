@@ -140,7 +140,7 @@ class LoopCloser:
             self.stats.rejected[verdict.code] = self.stats.rejected.get(verdict.code, 0) + 1
             return None
         self.stats.accepted += 1
-        return se2.from_pose2(match.pose), verdict.covariance
+        return match.pose, verdict.covariance
 
     def _target(self, j: int, i: int, kfs: KeyframeView):
         """The prepared local map around old keyframe j (in j's frame), or None if it has too few points."""

@@ -150,7 +150,7 @@ def verify(match, predicted, path_length: float, config: LoopClosureConfig,
     is kept with that much extra std along its weak direction (as the edge policy does for sequential
     matches), so it constrains only what it observes — e.g. the corridor's heading and lateral offset.
     """
-    pose = se2.from_pose2(match.pose)
+    pose = np.asarray(match.pose, dtype=float)
     cov = np.asarray(match.covariance, dtype=float)
     if not (match.converged and np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))):
         return LoopDecision(False, "match did not converge", code="not_converged")

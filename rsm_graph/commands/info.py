@@ -31,7 +31,7 @@ def summarise(reader) -> dict:
         valid_frac.append(float(scan.valid.mean()) if n else 0.0)
         with_odom += scan.odom is not None
         if offset is None:
-            offset = [scan.laser_offset.x(), scan.laser_offset.y(), scan.laser_offset.theta()]
+            offset = [float(v) for v in scan.laser_offset]
     st = reader.stats
     t = np.asarray(stamps)
     dt = np.diff(t)

@@ -154,7 +154,7 @@ def _solve3(h, g, damp: float) -> np.ndarray | None:
 
 
 def _failed(pose, n, history, iterations, searched) -> MatchResult:
-    return MatchResult(pose=se2.to_pose2(pose), covariance=UNINFORMATIVE.copy(), inlier_ratio=0.0,
+    return MatchResult(pose=se2.canonical(pose), covariance=UNINFORMATIVE.copy(), inlier_ratio=0.0,
                        condition_number=float("inf"), degenerate=True, weak_direction=None,
                        converged=False, iterations=iterations, weights=np.zeros(n),
                        dynamic=np.ones(n, dtype=bool), cost_history=tuple(history), searched=searched)
@@ -339,7 +339,7 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
     dynamic = ~inlier
     if prior is not None:
         dynamic |= prior < 0.5
-    return MatchResult(pose=se2.to_pose2(pose), covariance=cov, inlier_ratio=float(inlier.mean()),
+    return MatchResult(pose=se2.canonical(pose), covariance=cov, inlier_ratio=float(inlier.mean()),
                        condition_number=cond, degenerate=degenerate, weak_direction=weak,
                        converged=converged, iterations=iterations, weights=pw,
                        dynamic=dynamic, cost_history=tuple(history), sigma=float(np.sqrt(sigma2)),

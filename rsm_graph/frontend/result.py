@@ -8,7 +8,7 @@ import numpy as np
 
 @dataclass(frozen=True, eq=False)
 class MatchResult:
-    """``pose`` is target_T_source (gtsam.Pose2); ``covariance`` is 3x3 in GTSAM Pose2 tangent order
+    """``pose`` is target_T_source, (x, y, θ) with θ in (-π, π]; ``covariance`` is 3x3 in GTSAM Pose2 tangent order
     (x, y, θ), ready for ``noiseModel.Gaussian.Covariance`` on ``BetweenFactorPose2(target, source)``.
 
     ``condition_number`` is that of JᵀWJ after balancing θ by the scan's radius of gyration (so metres
@@ -17,7 +17,7 @@ class MatchResult:
     (kernel × prior, 0 for points without a correspondence); ``dynamic`` marks points judged moving or
     outliers (no inlier correspondence, or a persistence prior below 0.5).
     """
-    pose: object
+    pose: np.ndarray
     covariance: np.ndarray
     inlier_ratio: float
     condition_number: float
@@ -33,4 +33,5 @@ class MatchResult:
     residuals: np.ndarray | None = None  # (N,) final residual per row dimension (m); inf: no match
 
     def pose_vector(self) -> np.ndarray:
-        return np.array([self.pose.x(), self.pose.y(), self.pose.theta()])
+        """A copy of ``pose``."""
+        return np.array(self.pose, dtype=float)

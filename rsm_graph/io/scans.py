@@ -17,9 +17,12 @@ carry no usable clock (every stamp printed as ``1.13486e+09`` or ``0``): read th
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
-from typing import Iterator
+from typing import Iterable, Iterator
+
+import numpy as np
 
 from ..errors import InputError
 from . import carmen, rosbag
@@ -156,6 +159,25 @@ def read_scans(path: str | os.PathLike, scan_topic: str | None = None, odom_topi
     """
     return ScanReader(path, scan_topic=scan_topic, odom_topic=odom_topic, skip_bad=skip_bad,
                       beam_spacing_deg=beam_spacing_deg, range_max=range_max, check_stamps=check_stamps)
+
+
+def with_sensor_facts(scans: Iterable[Scan], laser_offset=None, scan_duration: float | None = None):
+    """The scans with the sensor facts a config states in place of the log's: ``laser_offset``
+    base_T_laser as (x m, y m, θ degrees), ``scan_duration`` the sweep time in seconds (None: as read)."""
+    offset = None
+    if laser_offset is not None:
+        offset = np.array([laser_offset[0], laser_offset[1], np.radians(laser_offset[2])], dtype=float)
+        offset.flags.writeable = False
+    if offset is None and scan_duration is None:
+        yield from scans
+        return
+    for scan in scans:
+        changes = {}
+        if offset is not None:
+            changes["laser_offset"] = offset
+        if scan_duration is not None:
+            changes["duration"] = float(scan_duration)
+        yield dataclasses.replace(scan, **changes)
 
 
 def count_scans(path: str | os.PathLike, scan_topic: str | None = None) -> int:

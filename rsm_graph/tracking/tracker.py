@@ -61,18 +61,13 @@ class Tracker:
         self.scans = ScanRecords()
         self.motion = MotionPrior()
         self.target = None  # prepared local map of the newest keyframe
-        off = config.sensor.laser_offset
-        self.laser_offset = None if off is None else np.array([off[0], off[1], np.radians(off[2])])
         self.map_keyframes = config.submap.keyframes if config.loop_closure.enabled \
             else config.submap.keyframes_without_loops
 
     def add_scan(self, scan) -> int | None:
         """Track one scan; returns the index of the keyframe it became, else None."""
         t0 = time.perf_counter()
-        odom = None
-        if scan.odom is not None:
-            odom = se2.compose(se2.from_pose2(scan.odom), self.laser_offset
-                               if self.laser_offset is not None else se2.from_pose2(scan.laser_offset))
+        odom = scan.laser_odom()
         pts = self._points(scan, odom)
         n = len(self.scans)
         self.stats.read_s += time.perf_counter() - t0
@@ -97,7 +92,7 @@ class Tracker:
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
-                rel = se2.from_pose2(match.pose)
+                rel = match.pose
                 if rel_odom is not None:
                     rel = fuse(rel, decision.covariance, rel_odom, odometry.covariance(rel_odom, self.cfg.odometry))
                 self.motion.last_rel = rel
@@ -117,7 +112,7 @@ class Tracker:
 
     def _points(self, scan, odom) -> np.ndarray:
         """The scan's preprocessed points, de-skewed when its sweep has a duration."""
-        duration = scan.duration if self.cfg.sensor.scan_duration is None else self.cfg.sensor.scan_duration
+        duration = scan.duration
         last_stamp = self.scans.stamps[-1] if len(self.scans) else None
         velocity = self.motion.velocity(float(scan.stamp), odom, last_stamp, self.poses) if duration > 0 else None
         return voxel_downsample(scan_points(scan, self.cfg.preprocess, velocity, duration), self.cfg.preprocess.voxel)
@@ -149,7 +144,7 @@ class Tracker:
 
     def _add_sequential_edges(self, k, match, decision, rel_odom) -> None:
         if decision is not None and decision.action != "drop":
-            self.graph.add_edge(k - 1, k, se2.from_pose2(match.pose), decision.covariance, "match")
+            self.graph.add_edge(k - 1, k, match.pose, decision.covariance, "match")
         if rel_odom is not None:
             self.graph.add_edge(k - 1, k, rel_odom, odometry.covariance(rel_odom, self.cfg.odometry), "odometry")
         elif decision is None or decision.action == "drop":
@@ -198,11 +193,11 @@ def best_match(guesses, match, config):
             continue
         if n and best is not None and best[1].action != "drop" and \
                 best[0].inlier_ratio >= config.matcher.auto_min_inlier_ratio:
-            d = se2.between(se2.from_pose2(best[0].pose), guess)
+            d = se2.between(best[0].pose, guess)
             if np.hypot(d[0], d[1]) <= max_xy and abs(d[2]) <= max_theta:
                 continue
         m = match(guess)
-        decision = edge_policy.decide(se2.from_pose2(m.pose), m.covariance, m.inlier_ratio, m.degenerate,
+        decision = edge_policy.decide(m.pose, m.covariance, m.inlier_ratio, m.degenerate,
                                       m.weak_direction, m.converged, config.edge_policy)
         if best is None or (decision.action != "drop" and
                             (best[1].action == "drop" or m.inlier_ratio > best[0].inlier_ratio)):
