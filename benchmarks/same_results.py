@@ -6,7 +6,8 @@ saved to a folder and compared numerically with an earlier folder (a refactoring
 
 The demo log runs with configs/default.yaml (as `rsm-graph demo` runs it for its main result), each bag with
 its per-log config configs/LOG.yaml (as benchmarks/radish.py does). Bags missing from ../shared/data are
-skipped with a message. With --compare, every numeric field of every line is compared and the maximum
+skipped with a message. report.json is saved too, and with --compare the keys in which it differs are
+listed (timings and the log's path aside; informative only). With --compare, every numeric field of every line is compared and the maximum
 absolute difference per file is printed; files match when their text structure (tags, ids, line count) is
 the same and that maximum is at most --tol. A JSON summary goes to OUT/same_results.json.
 """
@@ -99,10 +100,12 @@ def _flatten(x, key=""):
 
 
 def compare_report(a: Path, b: Path, tol: float) -> list[str]:
-    """Keys of report.json (timings aside) whose values differ: informative, not part of the verdict (the
-    report's layout may change in a refactoring, its numbers should not)."""
-    fa = {k: v for k, v in _flatten(json.loads(a.read_text())) if not k.startswith("timings_s")}
-    fb = {k: v for k, v in _flatten(json.loads(b.read_text())) if not k.startswith("timings_s")}
+    """Keys of report.json whose values differ (timings and the log's path aside): informative, not part
+    of the verdict (the report's layout may change in a refactoring, its numbers should not)."""
+    def load(p):
+        return {k: v for k, v in _flatten(json.loads(p.read_text())) if not k.startswith("timings_s") and k != "log"}
+
+    fa, fb = load(a), load(b)
     out = []
     for k in sorted(set(fa) | set(fb)):
         u, v = fa.get(k, "<absent>"), fb.get(k, "<absent>")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from rsm_graph import se2
-from rsm_graph.backend.loop_closure import LoopClosureConfig, candidates, drift_covariance, mahalanobis2, verify
+from rsm_graph.backend.loop_closure import LoopClosureConfig, candidates, drift_covariance, verify
+from rsm_graph.chi2 import mahalanobis2
 from rsm_graph.tracking.trajectory import odometry_interpolate
 
 

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import se2
+from ..chi2 import mahalanobis2
 from .graph import PoseGraph, whitened_chi2
-from .loop_closure import LoopClosureConfig, drift_covariance, gate_threshold, mahalanobis2
+from .loop_closure import LoopClosureConfig, drift_covariance, gate_threshold
 
 
 @dataclass(frozen=True)

@@ -107,9 +107,8 @@ def values_to_array(values, keys) -> np.ndarray:
 def whitened_chi2(edge: Edge, pose_i, pose_j) -> float:
     """Squared Mahalanobis norm of the edge's error at the given node poses.
 
-    The error is Log(measurementᵀ⁻¹ ∘ (pose_i⁻¹ ∘ pose_j)), as in GTSAM's BetweenFactor.
+    The error is Log(measurement⁻¹ ∘ (pose_i⁻¹ ∘ pose_j)), as in GTSAM's BetweenFactor.
     """
-    from .. import se2
+    from .. import chi2, se2
 
-    err = se2.log(se2.between(edge.measurement, se2.between(pose_i, pose_j)))
-    return float(err @ np.linalg.solve(edge.covariance, err))
+    return chi2.mahalanobis2(edge.measurement, se2.between(pose_i, pose_j), edge.covariance)

@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import se2
+from .. import chi2
+from ..chi2 import mahalanobis2
 
-# χ²₃ quantiles: the gate's probability → threshold
-_CHI2_3 = {0.9: 6.251, 0.95: 7.815, 0.99: 11.345, 0.999: 16.266}
+GATE_PROBABILITIES = (0.9, 0.95, 0.99, 0.999)
 
 
 @dataclass(frozen=True)
@@ -73,12 +73,12 @@ class LoopClosureConfig:
     reoptimize_deg: float = field(default=2.0, metadata=dict(positive=True, help="degrees (see reoptimize_xy)"))
 
     def __post_init__(self):
-        if self.gate_probability not in _CHI2_3:
-            raise ValueError(f"gate_probability must be one of {sorted(_CHI2_3)}")
+        if self.gate_probability not in GATE_PROBABILITIES:
+            raise ValueError(f"gate_probability must be one of {sorted(GATE_PROBABILITIES)}")
 
 
 def gate_threshold(config: LoopClosureConfig) -> float:
-    return _CHI2_3[config.gate_probability]
+    return chi2.quantile(config.gate_probability)
 
 
 def search_extent(unanchored: float, config: LoopClosureConfig) -> tuple[float, float]:
@@ -121,12 +121,6 @@ def drift_covariance(path_length: float, config: LoopClosureConfig) -> np.ndarra
     s_xy = config.drift_per_m * path_length
     s_th = np.radians(config.drift_deg_per_m) * path_length
     return np.diag([s_xy ** 2, s_xy ** 2, s_th ** 2])
-
-
-def mahalanobis2(predicted, measured, covariance) -> float:
-    """χ² of Log(predicted⁻¹ ∘ measured) under ``covariance`` (x, y, θ)."""
-    err = se2.log(se2.between(predicted, measured))
-    return float(err @ np.linalg.solve(covariance, err))
 
 
 #: why a loop closure was rejected (``LoopDecision.code``)

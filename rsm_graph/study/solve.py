@@ -13,13 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree  # imported here so that its one-off import cost is not timed in solve()
 
-from .. import se2
+from .. import chi2, se2
 from ..backend import noise
 
-# χ²(3) quantiles (scipy.stats.chi2.ppf(p, 3); pinned by a test): 99 % is the GNC inlier threshold
-CHI2_3DOF_99 = 11.344866730144373
-CHI2_3DOF_MEDIAN = 2.3659738843753377
-CHI2_3DOF_999 = 16.26623619623813
+# χ²(3) quantiles (rsm_graph.chi2): 99 % is the GNC inlier threshold
+CHI2_3DOF_99 = chi2.quantile(0.99)
+CHI2_3DOF_MEDIAN = chi2.quantile(0.5)
+CHI2_3DOF_999 = chi2.quantile(0.999)
 
 
 ACCEPTANCE_RULE = (
@@ -45,9 +45,7 @@ def whitened_residual2(graph, ids, poses, edge_index) -> np.ndarray:
     ij, z, info = graph.arrays()
     ij, z, info = ij[edge_index], z[edge_index], info[edge_index]
     pos = np.searchsorted(np.asarray(ids), ij)
-    pred = se2.between(poses[pos[:, 0]], poses[pos[:, 1]])
-    e = se2.log(se2.between(z, pred))
-    return np.einsum("ni,nij,nj->n", e, info, e)
+    return chi2.mahalanobis2_information(z, se2.between(poses[pos[:, 0]], poses[pos[:, 1]]), info)
 
 
 class FactorBank:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import se2
+from .. import chi2, se2
 
 
 class MotionPrior:
@@ -70,16 +70,16 @@ class MotionPrior:
         return out or [self.last_rel]
 
 
-def fuse(match_rel, match_cov, odom_rel, odom_cov, gate: float = 16.27) -> np.ndarray:
+def fuse(match_rel, match_cov, odom_rel, odom_cov, gate: float = chi2.quantile(0.999)) -> np.ndarray:
     """Information-weighted combination of a non-keyframe's match and its odometry (both kf_T_scan).
 
     The single-node version of what the graph does for keyframes: where the match is weak (a degenerate
     corridor match, inflated along its weak direction) odometry fills in; where it is confident it wins.
     Odometry that disagrees beyond the χ² ``gate`` (3 dof, 99.9 %) is a gross error and is ignored.
     """
-    d = se2.log(se2.between(match_rel, odom_rel))  # odometry in the match's tangent space
     s = match_cov + odom_cov
-    if not d @ np.linalg.solve(s, d) <= gate:
+    if not chi2.mahalanobis2(match_rel, odom_rel, s) <= gate:
         return np.asarray(match_rel, dtype=float)
+    d = se2.log(se2.between(match_rel, odom_rel))  # odometry in the match's tangent space
     gain = match_cov @ np.linalg.inv(s)  # Kalman gain of the odometry "measurement"
     return se2.compose(match_rel, se2.exp(gain @ d))
