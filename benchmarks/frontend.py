@@ -192,10 +192,10 @@ def _objective(pose, source, target, sigma, cfg):
     point under the final stage's kernel, residuals capped at the final gate (unmatched points count as
     at the gate)."""
     from rsm_graph.frontend import kernels
-    from rsm_graph.frontend.matcher import _Evaluation
+    from rsm_graph.frontend.evaluation import Evaluation
 
     gate = cfg.min_correspondence_distance
-    ev = _Evaluation(pose, source, target, gate, cfg, None, (None, 0.8))
+    ev = Evaluation(pose, source, target, gate, cfg, None, (None, 0.8))
     m = np.full(len(source), gate)
     m[ev.matched] = np.minimum(ev.m / np.sqrt(ev.d), gate)
     kernel = cfg.final_kernel if cfg.final_kernel != "none" else cfg.kernel

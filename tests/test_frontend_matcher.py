@@ -204,11 +204,11 @@ def test_thinning_keeps_one_point_per_spacing_and_results_cover_every_point():
 
 
 def test_scalar_3x3_solve_matches_numpy():
-    from rsm_graph.frontend.matcher import _solve3
+    from rsm_graph.frontend.evaluation import solve3
 
     rng = np.random.default_rng(11)
     for _ in range(20):
         a = rng.normal(size=(6, 3))
         h, g = a.T @ a, rng.normal(size=3)
-        np.testing.assert_allclose(_solve3(h, g, 1e-9), np.linalg.solve(h + 1e-9 * np.eye(3), g), rtol=1e-9)
-    assert _solve3(np.zeros((3, 3)), np.ones(3), 0.0) is None
+        np.testing.assert_allclose(solve3(h, g, 1e-9), np.linalg.solve(h + 1e-9 * np.eye(3), g), rtol=1e-9)
+    assert solve3(np.zeros((3, 3)), np.ones(3), 0.0) is None

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -20,9 +20,6 @@ from . import loop_closure
 from .consistency import chain_poses, conflicting_loops, torn_intervals
 from .graph import PoseGraph, whitened_chi2
 from .optimize import BackendConfig, BackendError, OptimizeResult, optimize
-
-#: reason codes of rejected loop closures (report.json's loop_closures.rejected)
-REJECTIONS = loop_closure.REASONS
 
 
 class KeyframeView(Protocol):
@@ -56,24 +53,21 @@ class Solution:
 
 
 class LoopCloser:
+    """Loop closures into ``graph``. ``matcher`` is the sequential MatchConfig (its search window is replaced
+    by the loop closure's), ``degenerate_sigma`` the edge policy's (None: degenerate loop matches are
+    rejected), ``source_keyframes`` how many keyframes the new keyframe's local map holds."""
+
     def __init__(self, graph: PoseGraph, config: loop_closure.LoopClosureConfig, matcher, backend: BackendConfig,
                  degenerate_sigma: float | None, min_points: int, source_keyframes: int):
-        """``matcher`` is the sequential MatchConfig (its search window is replaced by the loop closure's),
-        ``degenerate_sigma`` the edge policy's (None: degenerate loop matches are rejected),
-        ``source_keyframes`` how many keyframes the new keyframe's local map holds."""
         self.graph, self.cfg, self.backend = graph, config, backend
         self.degenerate_sigma, self.min_points, self.source_keyframes = degenerate_sigma, min_points, source_keyframes
-        self.matcher = dataclasses.replace(
-            matcher, search_window_xy=config.search_window_xy,
-            search_window_theta=float(np.radians(config.search_window_theta)),
-            search_resolution=config.search_resolution)
+        self.matcher = dataclasses.replace(matcher, search_window_xy=config.search_window_xy, search_window_theta=float(
+            np.radians(config.search_window_theta)), search_resolution=config.search_resolution)
         self.stats = LoopStats()
         self.loops: list[tuple[int, int]] = []  # (old, new) keyframes of accepted loop closures
         self.last_loop_kf = -(10 ** 9)  # newest keyframe with an accepted loop closure
         self._since_opt = 0
-        # prepared loop targets by keyframe range: consecutive searches keep finding the same old
-        # places, and a target only changes when an optimisation moves the keyframes
-        self._targets: dict[tuple[int, int, int], object] = {}
+        self._targets = LoopTargets(config.submap_keyframes, self.matcher, min_points)
         #: old keyframe → path length when its verification failed (skipped for ``retry_after`` metres)
         self.set_aside: dict[int, float] = {}
 
@@ -104,7 +98,7 @@ class LoopCloser:
         matcher = self.matcher if window <= lc.search_window_xy else \
             dataclasses.replace(self.matcher, search_window_xy=window)
         for j in cands:
-            target = self._target(j, i, kfs)
+            target = self._targets.get(j, i, kfs)
             if target is None:
                 continue
             predicted = se2.between(poses[j], poses[i])
@@ -141,18 +135,6 @@ class LoopCloser:
             return None
         self.stats.accepted += 1
         return match.pose, verdict.covariance
-
-    def _target(self, j: int, i: int, kfs: KeyframeView):
-        """The prepared local map around old keyframe j (in j's frame), or None if it has too few points."""
-        from ..frontend.correspondences import prepare_target
-
-        n = self.cfg.submap_keyframes
-        key = (max(0, j - n), min(i, j + n + 1), j)
-        if key not in self._targets:
-            pts = kfs.local_map(range(key[0], key[1]), j)
-            # normals depend only on the normal_* settings, which every loop matcher shares
-            self._targets[key] = prepare_target(pts, self.matcher) if len(pts) >= self.min_points else None
-        return self._targets[key]
 
     def _reoptimize(self) -> np.ndarray | None:
         t0 = time.perf_counter()
@@ -220,3 +202,27 @@ class LoopCloser:
     def torn(self, poses) -> list:
         """Keyframe intervals the optimum ``poses`` tears apart (:func:`.consistency.torn_intervals`)."""
         return torn_intervals(self.graph, sorted(self.graph.nodes), poses, loop_closure.gate_threshold(self.cfg))
+
+
+class LoopTargets:
+    """Prepared local maps around old keyframes, by keyframe range: consecutive searches keep finding the
+    same old places, and a target only changes when an optimisation moves the keyframes (:meth:`clear`)."""
+
+    def __init__(self, keyframes: int, matcher, min_points: int):
+        self.keyframes, self.matcher, self.min_points = keyframes, matcher, min_points
+        self._cache: dict[tuple[int, int, int], object] = {}
+
+    def get(self, j: int, i: int, kfs: KeyframeView):
+        """The prepared local map around old keyframe j (in j's frame), or None if it has too few points."""
+        from ..frontend.correspondences import prepare_target
+
+        n = self.keyframes
+        key = (max(0, j - n), min(i, j + n + 1), j)
+        if key not in self._cache:
+            pts = kfs.local_map(range(key[0], key[1]), j)
+            # normals depend only on the normal_* settings, which every loop matcher shares
+            self._cache[key] = prepare_target(pts, self.matcher) if len(pts) >= self.min_points else None
+        return self._cache[key]
+
+    def clear(self) -> None:
+        self._cache.clear()

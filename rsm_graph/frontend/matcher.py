@@ -12,25 +12,21 @@
 Why a second stage can help: Cauchy still gives far residuals some weight, which widens the basin from a
 poor guess, but the same tail lets a large moving body pull the converged pose by centimetres; the
 Geman–McClure weight falls as 1/s⁴ instead of 1/s², so once the pose is in the basin movers stop pulling.
-Kept unconditionally it hurts the real logs' pipeline (it also re-weights good fits, trading efficiency for
-nothing); gated by the median-residual test it is close to neutral there, but still off by default (the
-note in MatchConfig.final_kernel).
+Kept unconditionally it would also re-weight good fits, trading efficiency for nothing; hence the gate (the
+median-residual test) and ``final_max_inlier_ratio`` (MatchConfig), which leave well-fitting matches alone.
 """
 from __future__ import annotations
 
-import copy
-import math
 from dataclasses import replace
 
 import numpy as np
 
 from .. import se2
-from . import kernels, mixture
+from . import kernels
 from .config import MatchConfig
-from .correspondences import (Correspondences, Target, check_points, find_correspondences, prepare_target,
-                              thin_along_scan)
+from .correspondences import Correspondences, Target, check_points, prepare_target, thin_along_scan
 from .covariance import UNINFORMATIVE, conditioning, covariance, hessian
-from .jacobians import build_rows, residuals_and_jacobian
+from .evaluation import Evaluation
 from .result import MatchResult
 
 _DEFAULT = MatchConfig()
@@ -56,101 +52,6 @@ def _prior(prior_weights, n: int) -> np.ndarray | None:
     if not np.isfinite(w).all() or (w < 0).any() or (w > 1).any():
         raise ValueError("prior_weights: values must be finite and in [0, 1]")
     return w
-
-
-class _Evaluation:
-    """Correspondences, residual rows and per-point robust weights at one pose."""
-
-    def __init__(self, pose, source, target: Target, gate, cfg: MatchConfig, prior, em_state,
-                 reuse: Correspondences | None = None):
-        moved = se2.transform_points(pose, source)
-        if reuse is None:
-            corr = find_correspondences(moved, target, gate, cfg.keep_ratio)
-        else:   # the pose barely moved: same pairs, re-gated (their distances moved by < reuse_distance)
-            keep = reuse.distance <= gate
-            corr = Correspondences(reuse.src[keep], reuse.tgt[keep], reuse.distance[keep])
-        self.corr = corr
-        use_line = (target.has_normal[corr.tgt] if cfg.metric == "point_to_line"
-                    else np.zeros(len(corr.tgt), dtype=bool))
-        self.rows = build_rows(corr.src, corr.tgt, target.points, target.normals, use_line)
-        self.r, self.jac = residuals_and_jacobian(pose, source, self.rows, moved)
-        self.n = n = len(source)
-        self.matched = corr.src
-        # per matched point: residual magnitude m and row dimension d (1 line row or 2 point rows)
-        line_only = len(self.rows.point) == len(corr.src)   # then rows are in correspondence order
-        if line_only:
-            m, d = np.abs(self.r), 1
-        else:
-            m = np.sqrt(np.bincount(self.rows.point, weights=self.r * self.r, minlength=n))[corr.src]
-            d = np.bincount(self.rows.point, minlength=n)[corr.src]
-        self.m, self.d = m, d
-        self.residuals = m / np.sqrt(d)   # per matched point and row dimension
-        self.pose, self.line_only = pose, line_only
-        self._weigh(cfg, prior, em_state, gate)
-
-    def _weigh(self, cfg: MatchConfig, prior, em_state, gate) -> None:
-        m, d = self.m, self.d
-        if cfg.kernel == "em":
-            sigma2, pi = em_state
-            if sigma2 is None:   # first iteration: start EM from the robust scale
-                sigma2 = kernels.mad_sigma(self.r, cfg.min_sigma) ** 2
-            gamma = mixture.responsibilities(m, d, sigma2, pi, gate)
-            sigma2, pi = mixture.m_step(m, d, gamma, cfg.min_sigma)
-            self.em_state = (sigma2, pi)
-            self.sigma = float(np.sqrt(sigma2))
-            w_pt = gamma
-        else:
-            self.em_state = em_state
-            self.sigma = (kernels.mad_sigma(self.r, cfg.min_sigma) if cfg.scale == "mad"
-                          else max(cfg.sigma, cfg.min_sigma))
-            c = cfg.k if cfg.k is not None else kernels.DEFAULT_K[cfg.kernel]
-            w_pt = kernels.weight(cfg.kernel, m / self.sigma, c)
-        if prior is not None:
-            w_pt = w_pt * prior[self.matched]
-        self.matched_weights = w_pt
-        self.w = w_pt if self.line_only else self.point_weights[self.rows.point]
-        self.cost = float(np.sum(self.w * self.r * self.r))
-        self.h = None   # JᵀWJ, set by step() (the final evaluation reuses it)
-
-    def reweighted(self, cfg: MatchConfig, prior) -> "_Evaluation":
-        """The same correspondences and rows weighted by ``cfg``'s kernel (not em)."""
-        ev = copy.copy(self)
-        ev._weigh(cfg, prior, self.em_state, None)
-        return ev
-
-    def step(self) -> np.ndarray | None:
-        """Gauss–Newton increment ξ (x, y, θ), or None if the rows cannot determine one."""
-        if np.count_nonzero(self.w) < 3:
-            return None
-        self.h = h = hessian(self.jac, self.w)
-        g = self.jac.T @ (self.w * self.r)
-        # a tiny Levenberg damping keeps unobservable directions (corridors) at the current value
-        xi = _solve3(h, g, 1e-9 * max(h[0, 0] + h[1, 1] + h[2, 2], 1e-12))
-        return None if xi is None else -xi
-
-    @property
-    def point_weights(self) -> np.ndarray:
-        """(N,) weight of every source point (kernel × prior; 0 without a correspondence)."""
-        w = np.zeros(self.n)
-        w[self.matched] = self.matched_weights
-        return w
-
-
-def _solve3(h, g, damp: float) -> np.ndarray | None:
-    """(h + damp·I)⁻¹ g for a symmetric 3x3 h by the adjugate, in scalar math: np.linalg.solve's
-    per-call overhead is several times the arithmetic at this size. None if singular or not finite."""
-    (a, b, c), (_, e, f), (_, _, i) = h.tolist()
-    a, e, i = a + damp, e + damp, i + damp
-    co_a, co_b, co_c = e * i - f * f, c * f - b * i, b * f - c * e
-    det = a * co_a + b * co_b + c * co_c
-    if not math.isfinite(det) or abs(det) <= 1e-300:
-        return None
-    g0, g1, g2 = g.tolist()
-    x = (co_a * g0 + co_b * g1 + co_c * g2) / det
-    y = (co_b * g0 + (a * i - c * c) * g1 + (b * c - a * f) * g2) / det
-    z = (co_c * g0 + (b * c - a * f) * g1 + (a * e - b * b) * g2) / det
-    xi = np.array([x, y, z])
-    return xi if np.isfinite(xi).all() else None
 
 
 def _failed(pose, n, history, iterations, searched) -> MatchResult:
@@ -252,13 +153,13 @@ class _Loop:
         self.history: list[float] = []
         self.iterations = 0
         self.converged = False
-        self.last: _Evaluation | None = None   # an evaluation at the solution usable by _finish as is
-        self.final: _Evaluation | None = None  # the stage's last evaluation (at most one small step away)
+        self.last: Evaluation | None = None   # an evaluation at the solution usable by _finish as is
+        self.final: Evaluation | None = None  # the stage's last evaluation (at most one small step away)
         self.reuse: Correspondences | None = None   # pairs still valid at ``pose`` (the last step was tiny)
 
 
 def _iterate(state: _Loop, source, target: Target, cfg: MatchConfig, prior,
-             start: _Evaluation | None = None) -> bool:
+             start: Evaluation | None = None) -> bool:
     """One IRLS stage from ``state`` (updated in place); False if the rows stop determining a step.
     ``start``: an evaluation at ``state.pose`` to use for the first iteration."""
     prev_cost = prev_eta = None
@@ -268,7 +169,7 @@ def _iterate(state: _Loop, source, target: Target, cfg: MatchConfig, prior,
     pose, gate = state.pose, state.gate
     for _ in range(cfg.max_iterations):
         state.iterations += 1
-        ev = start or _Evaluation(pose, source, target, gate, cfg, prior, state.em_state, reuse)
+        ev = start or Evaluation(pose, source, target, gate, cfg, prior, state.em_state, reuse)
         start = None
         state.final = ev
         state.em_state = ev.em_state
@@ -307,7 +208,7 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
     if ev is None:
         # judged without trimming: trimming steers the iterations, but a trimmed point may be an inlier
         final_cfg = cfg if cfg.keep_ratio == 1.0 else replace(cfg, keep_ratio=1.0)
-        ev = _Evaluation(pose, source, target, gate, final_cfg, prior, em_state)
+        ev = Evaluation(pose, source, target, gate, final_cfg, prior, em_state)
         if polish:
             # the iterations ran on a thinned source: one Gauss–Newton step on every point makes the
             # estimate the one the covariance below describes (the step is ~1 mm, so the evaluation
@@ -346,7 +247,7 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
                        searched=searched, residuals=residuals)
 
 
-def _dpsi_rows(ev: _Evaluation, cfg: MatchConfig, prior) -> np.ndarray | None:
+def _dpsi_rows(ev: Evaluation, cfg: MatchConfig, prior) -> np.ndarray | None:
     """prior × ψ'(s) per residual row at the final evaluation (None for EM, whose weights are
     responsibilities, not a kernel's ψ/s). A point-to-point pair uses its 2-D magnitude for both rows,
     as its IRLS weight does."""
