@@ -40,6 +40,8 @@ def test_demo_writes_outputs_and_a_summary(short_log, tmp_path, capsys):
         assert np.isclose(scores[label]["ate_rmse_m"], ate(est, gt).rmse, rtol=1e-9), label
         assert f"{scores[label]['ate_rmse_m']:8.3f}m" in text
     assert scores["robust default"]["ate_rmse_m"] < scores["odometry only"]["ate_rmse_m"]
+    # the demo's headline: the robust default beats plain L2 without the edge policy
+    assert scores["robust default"]["ate_rmse_m"] < scores["L2, no edge policy"]["ate_rmse_m"]
     det = summary["dynamic_points"]
     assert det["mover_points"] > 0 and 0.0 <= det["precision"] <= 1.0 and 0.0 <= det["recall"] <= 1.0
     assert det["true_positives"] + det["false_negatives"] == det["mover_points"]

@@ -91,8 +91,8 @@ def test_never_searching_from_a_far_guess_does_not_pretend_success():
     guess = se2.compose(pair.true_pose, [0.0, 0.0, np.deg2rad(150)])
     r = match_scans(pair.source, pair.target, guess, initial_search="never")
     t, a = _err(pair.true_pose, r)
-    if t > 0.05 or a > np.deg2rad(1.0):
-        assert r.inlier_ratio < MatchConfig().auto_min_inlier_ratio
+    assert a > np.deg2rad(1.0)  # the scene: a local match cannot turn 150° back
+    assert r.inlier_ratio < MatchConfig().auto_min_inlier_ratio
 
 
 def test_prepared_target_gives_the_same_result_and_inputs_are_untouched():

@@ -25,3 +25,10 @@ def test_clockless_log_needs_check_stamps_off(shared_data, tmp_path, capsys):
     assert len(poses) == 237 and np.all(np.isfinite(poses))
     # the robot really moves in this log: the estimate is not stuck at the origin
     assert np.ptp(poses[:, 0]) > 1.0 or np.ptp(poses[:, 1]) > 1.0
+    # and follows the log's own (SLAM-corrected) laser poses, in file order, over its 220 m
+    from rsm_graph.io.scans import read_scans
+    from rsm_graph.metrics import ate
+
+    reference = np.array([s.log_pose for s in read_scans(log, check_stamps=False)])
+    est = np.column_stack((rows[:, 1:3], 2 * np.arctan2(rows[:, 6], rows[:, 7])))
+    assert ate(est, reference).rmse < 0.25

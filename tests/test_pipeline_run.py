@@ -140,11 +140,20 @@ def test_missing_log_is_a_clear_error(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("optimizer", ["isam2", "gnc_tls"])
-def test_other_optimizers_run_the_pipeline(short_log, optimizer):
+def test_other_optimizers_run_the_pipeline(short_log, shared_data, optimizer):
+    from rsm_graph.io.relations import read_relations
+    from rsm_graph.metrics import relation_error
+
     cfg = load_config(overrides={"output": {"map": False, "png": False}, "backend": {"optimizer": optimizer}})
     res = run_pipeline(short_log, cfg, progress=False)
     assert res.report.backend.optimizer == optimizer and res.report.backend.fallback is None
     assert np.all(np.isfinite(res.poses)) and len(res.poses) == 150
+    # and they solve the graph as well as LM does (the same bar as for LM below)
+    rel = read_relations(shared_data / "radish" / "mit-csail" / "mit-csail.relations")
+    err = relation_error(res.stamps, res.poses, rel)
+    odo = relation_error(res.stamps, np.array([s.odom for s in _scans(short_log)]), rel)
+    assert err.n_used >= 40
+    assert err.rot_mean_deg < 0.6 * odo.rot_mean_deg and err.trans_mean < odo.trans_mean, (err, odo)
 
 
 def test_indeterminant_system_falls_back_to_the_front_end_estimate(short_log, monkeypatch):
@@ -180,8 +189,9 @@ def test_corridor_log_uses_odometry_along_the_corridor(tmp_path):
     _, gt = read_tum(paths["gt"])
     est = ate(res.poses, gt).rmse
     odo = ate(log.odom, log.truth).rmse
-    # the matches pin the lateral position and heading, odometry the position along the corridor
-    assert est < 1.5 * odo + 0.05, (est, odo)
+    # the matches pin the lateral position and heading, odometry the position along the corridor: together
+    # no worse than odometry alone, though the scans cannot see motion along the corridor
+    assert est < odo, (est, odo)
     assert res.report.keyframes > 20  # the robot drove ~25 m: keyframes must follow the odometry
 
 
