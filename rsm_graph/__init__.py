@@ -1,7 +1,10 @@
 """rsm_graph: robust 2D LiDAR scan matching and GTSAM pose-graph SLAM.
 
-Data flow (one subpackage per stage):  io (logs → Scan) → frontend (Scan pairs → MatchResult) →
-backend (matches → GTSAM graph → poses) → pipeline (the whole run) → io writers (TUM/KITTI/g2o/maps).
+Data flow:  log → scans (io) → tracking (frontend matcher against the local map; keyframes, sequential
+edges) → graph (backend: loop closer, GTSAM optimisation) → trajectory (tracking.trajectory: a pose for
+every scan) → outputs (io writers: TUM/KITTI/g2o/maps, report.json). pipeline.py runs it; config.py holds
+the whole config schema; result.py the typed run result and report. Poses are NumPy (x, y, θ) arrays
+everywhere; GTSAM appears only in backend/ and study/.
 """
 from __future__ import annotations
 

@@ -31,8 +31,7 @@ def _default_text(value) -> str:
 
 
 def config_reference(cls=None) -> str:
-    from rsm_graph.config import describe
-    from rsm_graph.config import PipelineConfig
+    from rsm_graph.config import PipelineConfig, describe
 
     lines = ["| key | type | default | meaning |", "|---|---|---|---|"]
     for key, tp, default, help_text in describe(cls or PipelineConfig):

@@ -52,7 +52,8 @@ class LoopClosureConfig:
         positive=True, help="metres: cap of the correlative search half-width, which grows likewise"))
     search_resolution: float = field(default=0.05, metadata=dict(
         positive=True, help="metres: cell of the loop-closure correlative search (its coarse level is 4 cells). "
-                            "Coarser is faster, but 0.1 let wrong loop closures through on FR079"))
+                            "Coarser is faster but blurs the alignment, and a coarse alignment is easier to accept "
+                            "wrongly"))
     search_window_theta: float = field(default=20.0, metadata=dict(
         positive=True, help="degrees: half-width of the correlative search in heading"))
     retry_after: float = field(default=3.0, metadata=dict(

@@ -39,8 +39,8 @@ class MatchConfig:
             help="graduated robustness: from the selected solution, continue at the final gate with this "
                  "redescending kernel (its own 95%-efficiency constant), kept only if final_accept_z says it fits "
                  "clearly tighter; 'kernel' finds the basin, the final kernel stops the movers' pull. none = one "
-                 "stage (also ignored for em). Run on every match it made open-loop rotation drift on the real "
-                 "bags ~5-10 % worse, hence final_max_inlier_ratio"))
+                 "stage (also ignored for em). Run on every match it would also re-weight good fits, hence "
+                 "final_max_inlier_ratio"))
     final_accept_z: float = field(default=2.0, metadata=dict(
         help="the final stage's pose replaces the first stage's only if its median |residual| (matched points, "
              "final gate) is lower by more than this many standard errors of a difference of two medians of "

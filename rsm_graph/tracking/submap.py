@@ -4,15 +4,13 @@ Matching a new keyframe against the merged points of the last few keyframes (ins
 the matcher more structure and averages out single-scan noise; loop closures match a keyframe's local
 submap against a submap around the old keyframe.
 
-How many keyframes depends on whether loop closures run. With them, a short local map (5 keyframes) gives
-the sharpest sequential edges and the loops bound the drift. Without them the local map is the only memory
-the front end has: every match against a short map adds its small error to the chain, while a new keyframe
-matched against the last 50 (about 15 m of path) is placed relative to points that stay put while the robot
-turns on the spot, drives back and forth or crosses a room. On the radish bags with loop closures off that
-cuts the relation error 2.4× on ACES (0.229 → 0.095 m) and 2.6× on fr079 (0.141 → 0.054 m); mit-csail,
-which drifts little anyway, goes from 0.067 to 0.083 m. With loop closures on, the long map blurs the
-sequential edges (mit-csail's rotation error 0.35° → 0.39°), and some runs of fr079 ended with a sequential
-interval torn by 1.4-3 m between the loops and the chain.
+How many keyframes depends on whether loop closures run. With them, a short local map (a few keyframes)
+gives the sharpest sequential edges and the loops bound the drift. Without them the local map is the only
+memory the front end has: every match against a short map adds its small error to the chain, while a new
+keyframe matched against the last tens of keyframes (metres of path) is placed relative to points that stay
+put while the robot turns on the spot, drives back and forth or crosses a room. With loop closures on, such
+a long map would blur the sequential edges, and a chain that is stiffer than its loops lets conflicting
+loop closures tear an interval instead (benchmarks/open_loop.py and benchmarks/radish.py measure both).
 """
 from __future__ import annotations
 
