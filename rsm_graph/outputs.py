@@ -12,13 +12,12 @@ from .atomic import atomic_directory, write_text
 
 
 def graph_for_g2o(result):
-    """The run's pose graph (optimised keyframe poses as vertices) as an io.g2o PoseGraph2D."""
-    from .io.g2o import Edge, PoseGraph2D
+    """The run's pose graph with the optimised keyframe poses as its nodes (the graph holds the initial ones)."""
+    from .graph import PoseGraph
 
     keys = sorted(result.graph.nodes)
-    vertices = {k: np.asarray(p, dtype=float) for k, p in zip(keys, result.keyframe_poses)}
-    edges = tuple(Edge(e.i, e.j, e.measurement, np.linalg.inv(e.covariance)) for e in result.graph.edges)
-    return PoseGraph2D(vertices=vertices, edges=edges)
+    nodes = {k: np.asarray(p, dtype=float) for k, p in zip(keys, result.keyframe_poses)}
+    return PoseGraph(nodes=nodes, edges=list(result.graph.edges))
 
 
 def write_all(result, out_dir) -> Path:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rsm_graph.backend.consistency import torn_intervals
-from rsm_graph.backend.graph import PoseGraph
+from rsm_graph.graph import PoseGraph
 from rsm_graph.backend.loop_closure import LoopClosureConfig, gate_threshold
 from rsm_graph.backend.optimize import BackendConfig, optimize
 

@@ -6,7 +6,8 @@ import pytest
 
 from rsm_graph import se2
 from rsm_graph.backend.edge_policy import EdgePolicyConfig, decide
-from rsm_graph.backend.graph import PoseGraph, whitened_chi2
+from rsm_graph.backend.graph import to_gtsam, whitened_chi2
+from rsm_graph.graph import PoseGraph
 from rsm_graph.backend.optimize import BackendConfig, BackendError, optimize
 
 COV = np.diag([0.01 ** 2, 0.01 ** 2, np.radians(0.5) ** 2])
@@ -35,7 +36,7 @@ def test_between_factor_uses_target_T_source_with_target_first():
     res = optimize(g, BackendConfig(kernel="none"))
     np.testing.assert_allclose(res.poses[1], se2.compose(w_T_i, i_T_j), atol=1e-6)
     # and the factor's error is zero exactly at that pose
-    fg, values, kinds = g.to_gtsam()
+    fg, values, kinds = to_gtsam(g)
     values.update(1, gtsam.Pose2(*se2.compose(w_T_i, i_T_j)))
     assert fg.error(values) < 1e-12
     assert kinds == ["prior", "match"]
@@ -51,7 +52,7 @@ def test_covariance_order_is_x_y_theta_in_the_factor():
     assert whitened_chi2(e, [0, 0, 0], [1.1, 0, 0]) == pytest.approx(1.0, rel=1e-9)
     assert whitened_chi2(e, [0, 0, 0], [1.0, 0.2, 0]) == pytest.approx(1.0, rel=1e-9)
     assert whitened_chi2(e, [0, 0, 0], [1.0, 0, 0.05]) == pytest.approx(1.0, rel=1e-6)
-    fg, values, _ = g.to_gtsam()
+    fg, values, _ = to_gtsam(g)
     import gtsam
 
     values.update(1, gtsam.Pose2(1.1, 0, 0))

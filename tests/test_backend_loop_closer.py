@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rsm_graph import se2
-from rsm_graph.backend.graph import PoseGraph
+from rsm_graph.graph import PoseGraph
 from rsm_graph.backend.loop_closer import LoopCloser
 from rsm_graph.backend.loop_closure import LoopClosureConfig, gate_threshold
 from rsm_graph.backend.optimize import BackendConfig, OptimizeResult

@@ -57,7 +57,7 @@ def test_candidates_set_aside_skip_failed_places_and_move_on_to_the_next_nearest
 def test_tracker_sets_failed_loop_candidates_aside_for_retry_after_metres(monkeypatch):
     """The loop closer remembers failed candidates and forgets them after ``retry_after`` metres of path."""
     import rsm_graph.backend.loop_closure as loop_closure
-    from rsm_graph.backend.graph import PoseGraph
+    from rsm_graph.graph import PoseGraph
     from rsm_graph.config import load_config
     from rsm_graph.pipeline import loop_closer
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from rsm_graph.errors import InputError
-from rsm_graph.io.g2o import Edge, PoseGraph2D, read_graph, write_g2o
+from rsm_graph.graph import Edge, PoseGraph
+from rsm_graph.io.g2o import read_graph, write_g2o
 
 # A non-diagonal information matrix makes every layout mix-up visible.
 INFO = np.array([[10.0, 2.0, 0.5], [2.0, 20.0, 1.5], [0.5, 1.5, 30.0]])
@@ -102,7 +103,7 @@ def _graph():
     vertices = {k: np.array([k * 1.1, np.sin(k), 0.3 * k - 1.0]) for k in range(6)}
     edges = tuple(Edge(k, k + 1, rng.normal(size=3), INFO * (k + 1)) for k in range(5)) + (
         Edge(0, 5, np.array([1 / 3, -2 / 7, np.pi - 1e-9]), INFO),)
-    return PoseGraph2D(vertices=vertices, edges=edges)
+    return PoseGraph(nodes=vertices, edges=edges)
 
 
 def test_write_read_round_trip_is_exact(tmp_path):
@@ -143,7 +144,7 @@ def test_written_graph_loads_in_gtsam_readG2o_with_same_numbers(tmp_path):
 def test_failed_write_leaves_previous_file(tmp_path):
     p = tmp_path / "g.g2o"
     p.write_text("old")
-    bad = PoseGraph2D(vertices={0: np.zeros(3)}, edges=(Edge(0, 1, None, INFO),))
+    bad = PoseGraph(nodes={0: np.zeros(3)}, edges=(Edge(0, 1, None, INFO),))
     with pytest.raises(TypeError):
         write_g2o(p, bad)
     assert p.read_text() == "old" and len(list(tmp_path.iterdir())) == 1

@@ -95,8 +95,8 @@ def test_spec_validation_and_parsing():
 
 
 def test_too_small_graph_is_a_clear_error():
-    from rsm_graph.io.g2o import Edge, PoseGraph2D
+    from rsm_graph.graph import Edge, PoseGraph
 
-    tiny = PoseGraph2D(vertices={}, edges=(Edge(0, 1, np.zeros(3), np.eye(3)),))
+    tiny = PoseGraph(nodes={}, edges=(Edge(0, 1, np.zeros(3), np.eye(3)),))
     with pytest.raises(ValueError, match="too small"):
         inject(tiny, [OutlierSpec("random", count=1)])

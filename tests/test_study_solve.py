@@ -6,7 +6,7 @@ import pytest
 
 from rsm_graph import se2
 from rsm_graph.errors import RsmError
-from rsm_graph.io.g2o import Edge, PoseGraph2D
+from rsm_graph.graph import Edge, PoseGraph
 from rsm_graph.metrics import ate
 from rsm_graph.study import solve
 from rsm_graph.study.init import spanning_tree_poses
@@ -52,10 +52,10 @@ def test_spanning_tree_is_dead_reckoning_and_bridges_gaps():
     assert_poses_close(p, np.array([truth[k] for k in ids]), 1e-6)
     # drop the odometry edge 7 → 8: the tree must cross a loop closure instead
     edges = tuple(e for e in graph.edges if (e.i, e.j) != (7, 8))
-    ids2, p2 = spanning_tree_poses(PoseGraph2D({}, edges))
+    ids2, p2 = spanning_tree_poses(PoseGraph({}, edges))
     assert_poses_close(p2, p, 1e-6)
     with pytest.raises(RsmError, match="not connected"):
-        spanning_tree_poses(PoseGraph2D({}, (Edge(0, 1, np.zeros(3), np.eye(3)), Edge(2, 3, np.zeros(3), np.eye(3)))))
+        spanning_tree_poses(PoseGraph({}, (Edge(0, 1, np.zeros(3), np.eye(3)), Edge(2, 3, np.zeros(3), np.eye(3)))))
 
 
 def test_support_screen_keeps_runs_rejects_random_and_ignores_drift(laps, corrupted):

@@ -17,7 +17,8 @@ import numpy as np
 
 from .. import se2
 from ..chi2 import mahalanobis2
-from .graph import PoseGraph, whitened_chi2
+from ..graph import PoseGraph
+from .graph import whitened_chi2
 from .loop_closure import LoopClosureConfig, drift_covariance, gate_threshold
 
 

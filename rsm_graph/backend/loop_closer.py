@@ -18,7 +18,8 @@ import numpy as np
 from .. import se2
 from . import loop_closure
 from .consistency import chain_poses, conflicting_loops, torn_intervals
-from .graph import PoseGraph, whitened_chi2
+from ..graph import PoseGraph
+from .graph import whitened_chi2
 from .optimize import BackendConfig, BackendError, OptimizeResult, optimize
 
 

@@ -14,7 +14,8 @@ from typing import Literal
 import numpy as np
 
 from ..errors import RsmError
-from .graph import PoseGraph, values_to_array
+from ..graph import PoseGraph
+from .graph import to_gtsam, values_to_array
 from .noise import KERNEL_DEFAULTS
 
 OPTIMIZERS = ("lm", "isam2", "gnc_tls", "gnc_gm")
@@ -75,7 +76,7 @@ def optimize(graph: PoseGraph, config: BackendConfig, initial: np.ndarray | None
 
     t0 = time.perf_counter()
     gnc = config.optimizer.startswith("gnc")
-    fg, values, kinds = graph.to_gtsam("none" if gnc else config.kernel, config.kernel_constant,
+    fg, values, kinds = to_gtsam(graph, "none" if gnc else config.kernel, config.kernel_constant,
                                        tuple(config.robust_edges))
     keys = tuple(sorted(graph.nodes))
     if initial is not None:
@@ -87,7 +88,7 @@ def optimize(graph: PoseGraph, config: BackendConfig, initial: np.ndarray | None
         if config.graduated and not gnc and config.kernel != "none":
             c = KERNEL_DEFAULTS[config.kernel] if config.kernel_constant is None else config.kernel_constant
             for scale in (100.0, 10.0):
-                fg_wide, _, _ = graph.to_gtsam(config.kernel, c * scale, tuple(config.robust_edges))
+                fg_wide, _, _ = to_gtsam(graph, config.kernel, c * scale, tuple(config.robust_edges))
                 values = _lm(fg_wide, values, config)[0]
         if config.optimizer == "lm":
             result, iterations = _lm(fg, values, config)

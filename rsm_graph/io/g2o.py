@@ -1,4 +1,5 @@
-"""2D pose graphs: read g2o, TORO and iSAM files (plain or gzip), write g2o.
+"""2D pose graphs: read g2o, TORO and iSAM files (plain or gzip), write g2o; the graphs are the library's
+one pose-graph model, :class:`rsm_graph.graph.PoseGraph`.
 
 Formats (measurement = pose of j in the frame of i, as for GTSAM's ``BetweenFactorPose2(i, j, ...)``):
 
@@ -17,49 +18,14 @@ Edges-only files (no vertices) are allowed; ``FIX`` lines are ignored; landmark 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
 from ..atomic import atomic_write
 from ..errors import InputError
+from ..graph import Edge, PoseGraph
 from ._text import open_text, parse_floats
-
-
-class Edge(NamedTuple):
-    i: int
-    j: int
-    measurement: np.ndarray  # (3,) pose of j in the frame of i
-    information: np.ndarray  # (3, 3), (x, y, θ) order
-
-
-@dataclass(frozen=True)
-class PoseGraph2D:
-    vertices: dict            # id → (3,) pose; empty for edges-only files
-    edges: tuple              # of Edge
-    fmt: str = "g2o"          # format the graph was read from: g2o | toro | isam
-    source: str = field(default="", compare=False)
-
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ij (E,2) int, measurements (E,3), information (E,3,3)) for vectorised work."""
-        if not self.edges:
-            return np.zeros((0, 2), int), np.zeros((0, 3)), np.zeros((0, 3, 3))
-        ij = np.array([(e.i, e.j) for e in self.edges], dtype=np.int64)
-        return ij, np.array([e.measurement for e in self.edges]), np.array([e.information for e in self.edges])
-
-    def node_ids(self) -> list[int]:
-        """Every id that is a vertex or an edge endpoint, sorted."""
-        ids = set(self.vertices)
-        for e in self.edges:
-            ids.add(e.i)
-            ids.add(e.j)
-        return sorted(ids)
-
-    def odometry_mask(self) -> np.ndarray:
-        """Edges between consecutive ids (|i − j| = 1) are odometry; the rest are loop closures."""
-        return np.array([abs(e.i - e.j) == 1 for e in self.edges], dtype=bool)
 
 
 _VERTEX_TAGS = {"VERTEX_SE2": "g2o", "VERTEX2": "toro"}
@@ -99,7 +65,7 @@ def _ids(path, lineno, tokens, what):
     return out
 
 
-def read_graph(path) -> PoseGraph2D:
+def read_graph(path) -> PoseGraph:
     """Read a 2D pose graph in g2o, TORO or iSAM format (gzip-compressed or not)."""
     path = Path(path)
     vertices: dict[int, np.ndarray] = {}
@@ -156,7 +122,7 @@ def read_graph(path) -> PoseGraph2D:
         edges.append(Edge(i, j, meas, info))
 
     fmt = _file_format(tags_seen, edge2_layout[0])
-    return PoseGraph2D(vertices=vertices, edges=tuple(edges), fmt=fmt, source=str(path))
+    return PoseGraph(nodes=vertices, edges=tuple(edges), fmt=fmt, source=str(path))
 
 
 def _decide_edge2_layout(path, raw_edges, has_odometry: bool):
@@ -186,7 +152,7 @@ def _fmt(x: float) -> str:
     return repr(float(x))  # shortest text that round-trips exactly
 
 
-def write_g2o(path, graph: PoseGraph2D) -> None:
+def write_g2o(path, graph: PoseGraph) -> None:
     """Write ``graph`` as g2o (VERTEX_SE2 sorted by id, then EDGE_SE2 in order), atomically."""
     with atomic_write(path, "w", encoding="utf-8") as fh:
         for vid in sorted(graph.vertices):

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..io.g2o import Edge, PoseGraph2D
+from ..graph import Edge, PoseGraph as PoseGraph2D
 
 MODES = ("random", "local", "random-group", "local-group")
 SIGMA_XY = 0.3
@@ -124,5 +124,5 @@ def inject(graph: PoseGraph2D, specs, seed: int = 0) -> Corrupted:
     edges = tuple(graph.edges) + tuple(new)
     mask = np.zeros(len(edges), dtype=bool)
     mask[len(graph.edges):] = True
-    out = PoseGraph2D(vertices=graph.vertices, edges=edges, fmt=graph.fmt, source=graph.source)
+    out = PoseGraph2D(nodes=graph.vertices, edges=edges, fmt=graph.fmt, source=graph.source)
     return Corrupted(graph=out, is_outlier=mask, n_original=len(graph.edges))

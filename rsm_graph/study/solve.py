@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree  # imported here so that its one-off import co
 
 from .. import chi2, se2
 from ..backend import noise
+from ..backend.graph import values_to_array
 
 # χ²(3) quantiles (rsm_graph.chi2): 99 % is the GNC inlier threshold
 CHI2_3DOF_99 = chi2.quantile(0.99)
@@ -94,13 +95,6 @@ def to_values(ids, poses):
     for k, p in zip(ids, poses):
         values.insert(int(k), gtsam.Pose2(float(p[0]), float(p[1]), float(p[2])))
     return values
-
-
-def values_to_array(values) -> np.ndarray:
-    """(N, 3) poses in key order (= sorted ids)."""
-    import gtsam
-
-    return np.asarray(gtsam.utilities.extractPose2(values), dtype=float).reshape(-1, 3)
 
 
 def lm_params(max_iterations: int = 100, rel_tol: float = 1e-5, abs_tol: float = 1e-5):

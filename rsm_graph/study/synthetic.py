@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import se2
-from ..io.g2o import Edge, PoseGraph2D
+from ..graph import Edge, PoseGraph as PoseGraph2D
 
 
 def square_laps(laps: int = 3, side: int = 10, sigma_xy: float = 0.02, sigma_theta: float = 0.005,
@@ -35,5 +35,5 @@ def square_laps(laps: int = 3, side: int = 10, sigma_xy: float = 0.02, sigma_the
     dead = np.zeros((n, 3))
     for k in range(1, n):
         dead[k] = se2.compose(dead[k - 1], edges[k - 1].measurement)
-    graph = PoseGraph2D(vertices={k: dead[k] for k in range(n)}, edges=tuple(edges), source="square_laps")
+    graph = PoseGraph2D(nodes={k: dead[k] for k in range(n)}, edges=tuple(edges), source="square_laps")
     return graph, {k: truth[k] for k in range(n)}

@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import se2
 from ..backend import edge_policy, odometry
-from ..backend.graph import PoseGraph
+from ..graph import PoseGraph
 from .keyframes import is_keyframe
 from .motion import MotionPrior, fuse
 from .preprocess import scan_points, voxel_downsample
