@@ -161,3 +161,43 @@ def test_without_odometry_the_constant_velocity_guess_stays_even_without_a_clock
     prior.prev_odom = None
     guesses = prior.guesses(5.0, None, None, KEYFRAME_POSES)
     np.testing.assert_allclose(guesses[0], [0.2, 0.0, 0.0], atol=1e-12)
+
+
+def test_the_tracker_turns_scans_into_keyframes_sequential_edges_and_a_pose_for_every_scan(office_log):
+    from rsm_graph.io.scans import read_scans
+
+    cfg = load_config(overrides={"loop_closure": {"enabled": False}})
+    tracker = Tracker(cfg)
+    scans = list(read_scans(office_log))
+    made = [k for k in (tracker.add_scan(s) for s in scans) if k is not None]
+    # keyframes are numbered in order, from the first usable scan on
+    assert made == list(range(len(tracker.keyframes))) and len(made) > 20
+    assert len(tracker.scans) == len(scans) == len(tracker.scans.stamps)
+    assert [kf.scan_index for kf in tracker.keyframes] == sorted({kf.scan_index for kf in tracker.keyframes})
+    # each keyframe interval has its odometry edge (the simulated log has odometry) and, here, a kept match
+    g = tracker.graph
+    assert g.count("odometry") == len(made) - 1 and g.count("match") == len(made) - 1 and g.count("loop") == 0
+    assert all(e.j == e.i + 1 for e in g.edges)
+    # with the front-end estimate as "optimum", a keyframe scan sits exactly on its keyframe
+    poses = tracker.scan_poses(np.array(tracker.poses))
+    assert poses.shape == (len(scans), 3) and np.all(np.isfinite(poses))
+    for k, kf in enumerate(tracker.keyframes[1:], start=1):
+        np.testing.assert_allclose(poses[kf.scan_index], tracker.poses[k], atol=1e-12)
+
+
+def test_moving_the_keyframes_moves_the_scans_attached_to_them(office_log):
+    from rsm_graph import se2
+    from rsm_graph.io.scans import read_scans
+
+    tracker = Tracker(load_config(overrides={"loop_closure": {"enabled": False}}))
+    for s in itertools.islice(read_scans(office_log), 80):
+        tracker.add_scan(s)
+    before = tracker.scan_poses(np.array(tracker.poses))
+    shift = np.array([1.0, -2.0, 0.3])
+    moved = np.array([se2.compose(shift, p) for p in tracker.poses])
+    tracker.set_poses(moved)
+    after = tracker.scan_poses(np.array(tracker.poses))
+    # a rigid move of every keyframe moves every matched scan rigidly with it
+    attached = [n for n, rel in enumerate(tracker.scans.relative) if rel is not None]
+    assert len(attached) > 40
+    np.testing.assert_allclose(after[attached], se2.compose(shift, before[attached]), atol=1e-9)

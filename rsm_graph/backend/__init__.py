@@ -1,1 +1,2 @@
-"""GTSAM pose-graph back end: noise models, graph assembly, edge policy, loop closures, optimisers."""
+"""GTSAM pose-graph back end: noise models, the graph as factors, edge policy, loop closures and the loop
+closer, optimisers, consistency checks."""
