@@ -9,7 +9,6 @@ import pytest
 from rsm_graph import se2
 from rsm_graph.backend.loop_closure import LoopClosureConfig, candidates, drift_covariance, verify
 from rsm_graph.chi2 import mahalanobis2
-from rsm_graph.tracking.trajectory import odometry_interpolate
 
 
 def _circle(n=100, radius=5.0):
@@ -54,7 +53,7 @@ def test_candidates_set_aside_skip_failed_places_and_move_on_to_the_next_nearest
     assert min(d(again)) >= max(d(first)) - 1e-9  # the next-nearest places, not arbitrary ones
 
 
-def test_tracker_sets_failed_loop_candidates_aside_for_retry_after_metres(monkeypatch):
+def test_the_loop_closer_sets_failed_candidates_aside_for_retry_after_metres(monkeypatch):
     """The loop closer remembers failed candidates and forgets them after ``retry_after`` metres of path."""
     import rsm_graph.backend.loop_closure as loop_closure
     from rsm_graph.graph import PoseGraph
@@ -99,19 +98,6 @@ def test_mahalanobis_uses_x_y_theta_order():
                        [0.01, 0.01, np.radians(10.0) ** 2])
 
 
-def test_odometry_interpolation_hits_both_keyframes_and_is_odometry_when_consistent():
-    odom_a, odom_b = np.array([1.0, 2.0, 0.3]), np.array([1.8, 2.4, 0.6])
-    odom_s = se2.interpolate(odom_a, odom_b, 0.4)
-    est_a = np.array([-3.0, 0.5, -1.0])
-    est_b_consistent = se2.compose(est_a, se2.between(odom_a, odom_b))
-    # odometry agrees with the optimised keyframes: the scan sits exactly where odometry puts it
-    p = odometry_interpolate(est_a, est_b_consistent, odom_a, odom_b, odom_s, 0.4)
-    np.testing.assert_allclose(p, se2.compose(est_a, se2.between(odom_a, odom_s)), atol=1e-12)
-    est_b = se2.compose(est_b_consistent, [0.1, -0.05, 0.04])
-    np.testing.assert_allclose(odometry_interpolate(est_a, est_b, odom_a, odom_b, odom_a, 0.0), est_a, atol=1e-12)
-    np.testing.assert_allclose(odometry_interpolate(est_a, est_b, odom_a, odom_b, odom_b, 1.0), est_b, atol=1e-12)
-
-
 def test_degenerate_loop_is_rejected_or_kept_only_across_its_weak_direction():
     cfg = LoopClosureConfig(min_inlier_ratio=0.6, drift_per_m=0.01, drift_deg_per_m=0.1)
     pred = np.array([1.0, 0.0, 0.0])
@@ -124,22 +110,6 @@ def test_degenerate_loop_is_rejected_or_kept_only_across_its_weak_direction():
     assert kept.covariance[1, 1] == pytest.approx(1e-4) and kept.covariance[2, 2] == pytest.approx(1e-5)
     m.pose = np.array([1.0, 1.2, 0.0])  # 6 drift sigmas across the corridor: still gated
     assert not verify(m, pred, 20.0, cfg, degenerate_sigma=1.0).accepted
-
-
-def test_fuse_takes_the_weak_direction_from_odometry_and_ignores_gross_odometry_errors():
-    from rsm_graph.tracking.motion import fuse
-
-    match = np.array([0.30, 0.00, 0.00])
-    corridor = np.diag([1.0, 1e-6, 1e-8])  # the match cannot see x (along the corridor)
-    odom = np.array([0.36, 0.02, 0.01])
-    ocov = np.diag([0.03 ** 2, 0.03 ** 2, 0.02 ** 2])
-    f = fuse(match, corridor, odom, ocov)
-    assert f[0] == pytest.approx(0.36, abs=1e-3)  # x from odometry
-    assert abs(f[1]) < 1e-3 and abs(f[2]) < 1e-4  # y, θ from the match
-    confident = fuse(match, np.diag([1e-6, 1e-6, 1e-8]), odom, ocov)
-    np.testing.assert_allclose(confident, match, atol=2e-3)
-    # odometry that jumped (frozen encoders catching up) is far outside the gate: the match stands
-    np.testing.assert_array_equal(fuse(match, corridor, [0.3, 0.0, 1.4], ocov), match)
 
 
 def test_search_extent_grows_with_unanchored_path_up_to_its_caps():

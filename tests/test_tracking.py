@@ -7,10 +7,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from rsm_graph import se2
 from rsm_graph.config import load_config
 from rsm_graph.pipeline import run_pipeline, run_scans
 from rsm_graph.tracking.motion import MotionPrior
 from rsm_graph.tracking.tracker import Tracker, best_match
+from rsm_graph.tracking.trajectory import odometry_interpolate
 
 
 def _fake_match(theta: float, inlier_ratio: float):
@@ -116,7 +118,6 @@ def test_open_loop_the_long_local_map_bounds_fr079_drift(shared_data, repo_root)
 
 
 def test_merge_maps_each_keyframe_through_its_own_pose():
-    from rsm_graph import se2
     from rsm_graph.tracking.submap import merge
 
     pts = [np.array([[1.0, 0.0], [2.0, 0.5]]), np.array([[0.0, 1.0]]), np.array([[3.0, -1.0], [1.0, 1.0]])]
@@ -186,7 +187,6 @@ def test_the_tracker_turns_scans_into_keyframes_sequential_edges_and_a_pose_for_
 
 
 def test_moving_the_keyframes_moves_the_scans_attached_to_them(office_log):
-    from rsm_graph import se2
     from rsm_graph.io.scans import read_scans
 
     tracker = Tracker(load_config(overrides={"loop_closure": {"enabled": False}}))
@@ -201,3 +201,32 @@ def test_moving_the_keyframes_moves_the_scans_attached_to_them(office_log):
     attached = [n for n, rel in enumerate(tracker.scans.relative) if rel is not None]
     assert len(attached) > 40
     np.testing.assert_allclose(after[attached], se2.compose(shift, before[attached]), atol=1e-9)
+
+
+def test_odometry_interpolation_hits_both_keyframes_and_is_odometry_when_consistent():
+    odom_a, odom_b = np.array([1.0, 2.0, 0.3]), np.array([1.8, 2.4, 0.6])
+    odom_s = se2.interpolate(odom_a, odom_b, 0.4)
+    est_a = np.array([-3.0, 0.5, -1.0])
+    est_b_consistent = se2.compose(est_a, se2.between(odom_a, odom_b))
+    # odometry agrees with the optimised keyframes: the scan sits exactly where odometry puts it
+    p = odometry_interpolate(est_a, est_b_consistent, odom_a, odom_b, odom_s, 0.4)
+    np.testing.assert_allclose(p, se2.compose(est_a, se2.between(odom_a, odom_s)), atol=1e-12)
+    est_b = se2.compose(est_b_consistent, [0.1, -0.05, 0.04])
+    np.testing.assert_allclose(odometry_interpolate(est_a, est_b, odom_a, odom_b, odom_a, 0.0), est_a, atol=1e-12)
+    np.testing.assert_allclose(odometry_interpolate(est_a, est_b, odom_a, odom_b, odom_b, 1.0), est_b, atol=1e-12)
+
+
+def test_fuse_takes_the_weak_direction_from_odometry_and_ignores_gross_odometry_errors():
+    from rsm_graph.tracking.motion import fuse
+
+    match = np.array([0.30, 0.00, 0.00])
+    corridor = np.diag([1.0, 1e-6, 1e-8])  # the match cannot see x (along the corridor)
+    odom = np.array([0.36, 0.02, 0.01])
+    ocov = np.diag([0.03 ** 2, 0.03 ** 2, 0.02 ** 2])
+    f = fuse(match, corridor, odom, ocov)
+    assert f[0] == pytest.approx(0.36, abs=1e-3)  # x from odometry
+    assert abs(f[1]) < 1e-3 and abs(f[2]) < 1e-4  # y, θ from the match
+    confident = fuse(match, np.diag([1e-6, 1e-6, 1e-8]), odom, ocov)
+    np.testing.assert_allclose(confident, match, atol=2e-3)
+    # odometry that jumped (frozen encoders catching up) is far outside the gate: the match stands
+    np.testing.assert_array_equal(fuse(match, corridor, [0.3, 0.0, 1.4], ocov), match)
