@@ -31,14 +31,14 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .errors import RsmError
+from .errors import RsmError, UsageError
 from .metrics import relative_errors
 
 
 def scale_grid(range_pct: float = 2.0, step_pct: float = 0.5) -> tuple[float, ...]:
     """Relative scales 1 ± range in steps (both in percent), e.g. 0.98, 0.985, ..., 1.02."""
     if not (step_pct > 0 and range_pct >= step_pct):
-        raise ValueError(f"scale grid: need 0 < step ({step_pct:g} %) <= range ({range_pct:g} %)")
+        raise UsageError(f"scale grid: need 0 < step ({step_pct:g} %) <= range ({range_pct:g} %)")
     n = int(round(range_pct / step_pct))
     return tuple(1.0 + step_pct / 100.0 * k for k in range(-n, n + 1))
 
@@ -87,7 +87,7 @@ def window_drift(ref_stamps, ref_poses, stamps, poses, span: float, stride: int 
     keep = j < len(ref_stamps)
     i, j = i[keep], j[keep]
     if not len(i):
-        raise ValueError(f"window_drift: the log is shorter than the span ({span:g} s)")
+        raise UsageError(f"window_drift: the log is shorter than the span ({span:g} s)")
     t, r = relative_errors(np.asarray(poses, float), np.asarray(ref_poses, float), i, j)
     return float(np.mean(t)), float(np.mean(r))
 

@@ -2,9 +2,11 @@
 ``HELP`` (one line), ``add_arguments(parser)`` and ``main(args) -> int``. Heavy imports happen inside
 ``main`` so that ``rsm-graph --help`` stays instant.
 
-Errors the user can fix (:class:`rsm_graph.errors.RsmError`, or a ValueError from the library) are
-printed as one line on stderr with a non-zero exit; Ctrl-C exits 130 without a traceback. Set
-``RSM_GRAPH_DEBUG=1`` to see tracebacks.
+Errors the user can fix -- the project's own :class:`rsm_graph.errors.RsmError` (bad input, config,
+argument or output path), and OSError from the file system (permissions, a full disk) -- are printed as
+one line on stderr with a non-zero exit; Ctrl-C exits 130 without a traceback. Anything else is a bug of
+rsm-graph: it is shown with its traceback (exit 1), never dressed up as a user error. Set
+``RSM_GRAPH_DEBUG=1`` to see tracebacks for the user errors too.
 """
 from __future__ import annotations
 
@@ -80,21 +82,24 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
-    except (RsmError, ValueError, OSError) as exc:
+    except (RsmError, OSError) as exc:
         if debug:
             raise
         code = getattr(exc, "exit_code", 2)
-        if isinstance(exc, OSError) and exc.filename:
+        if isinstance(exc, OSError) and exc.filename and not isinstance(exc, RsmError):
             msg = f"{exc.filename}: {exc.strerror or exc}"
         else:
             msg = str(exc)
         print(f"rsm-graph {args.command}: error: {msg}", file=sys.stderr)
         return code
-    except Exception as exc:  # an internal bug: still one line, but say how to get the details
+    except Exception as exc:  # an internal bug: show where it happened
         if debug:
             raise
-        print(f"rsm-graph {args.command}: internal error: {type(exc).__name__}: {exc} "
-              f"(set RSM_GRAPH_DEBUG=1 for a traceback)", file=sys.stderr)
+        import traceback
+
+        traceback.print_exc(file=sys.stderr)
+        print(f"rsm-graph {args.command}: internal error (a bug in rsm-graph, not in your input): "
+              f"{type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
 
 

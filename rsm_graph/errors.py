@@ -33,3 +33,21 @@ class InputError(RsmError, ValueError):
 
 class ConfigError(RsmError, ValueError):
     """An invalid configuration: unknown key, wrong type or out-of-range value."""
+
+
+class UsageError(RsmError, ValueError):
+    """A request that cannot be carried out as given: a bad argument, or inputs too small for it."""
+
+
+class OutputError(RsmError, OSError):
+    """An output path that cannot be written without losing something (or at all); checked before any
+    work, so that a bad ``--out`` fails at once. An OSError too, for callers that catch those."""
+
+    def __init__(self, path, message: str):
+        super().__init__(17, message, str(path))  # 17: EEXIST, the usual case
+
+    def __str__(self) -> str:
+        return f"{self.filename}: {self.strerror}"
+
+    def __reduce__(self):
+        return type(self), (self.filename, self.strerror)

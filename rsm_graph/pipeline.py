@@ -483,8 +483,16 @@ def run_pipeline(log_path, config: PipelineConfig | None = None, progress: bool 
 def _finish(tracker: _Tracker, config: PipelineConfig, source: str, t_start: float) -> RunResult:
     st = tracker.stats
     if len(tracker.kfs) < 2:
-        raise RsmError(f"{source or 'log'}: too short to match: {len(tracker.stamps)} scans, "
-                       f"{len(tracker.kfs)} with at least {config.preprocess.min_points} usable points")
+        n, usable = len(tracker.stamps), len(tracker.stamps) - st.skipped_scans
+        if usable < 2:
+            why = f"{usable} with at least {config.preprocess.min_points} usable points"
+        else:
+            k = config.keyframes
+            why = (f"{usable} with at least {config.preprocess.min_points} usable points, but they make only "
+                   f"{len(tracker.kfs)} keyframe: the sensor hardly moves (a keyframe needs {k.distance:g} m"
+                   + (f", {k.angle:g} deg or {k.time:g} s" if k.time > 0 else f" or {k.angle:g} deg")
+                   + " since the last; keyframes.* in the config)")
+        raise RsmError(f"{source or 'log'}: too short to match: {n} scans, {why}")
     t0 = time.perf_counter()
     fallback, removed, res = None, 0, None
     conflicting = _remove_conflicting_loops(tracker, config)
@@ -648,8 +656,10 @@ def _report(tracker: _Tracker, config: PipelineConfig, res, fallback, removed, l
     }
 
 
-def write_outputs(result: RunResult, out_dir) -> Path:
-    """Write every output file into ``out_dir`` atomically (the folder appears complete or not at all)."""
+def write_outputs(result: RunResult, out_dir, notes: list | None = None, inputs=()) -> Path:
+    """Write every output file into ``out_dir`` atomically (the folder appears complete or not at all);
+    warnings (an adapted map, an optional file not written) are appended to ``notes``; ``inputs`` are
+    paths the folder must not hold (see :func:`rsm_graph.atomic.check_replaceable`)."""
     from .report import write_all
 
-    return write_all(result, out_dir)
+    return write_all(result, out_dir, notes=notes, inputs=inputs)

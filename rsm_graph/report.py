@@ -2,13 +2,12 @@
 report.json — assembled in a temporary folder that replaces the target only when everything is written."""
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_directory, write_text
+from .atomic import atomic_directory, write_json
 
 
 def graph_for_g2o(result):
@@ -21,35 +20,70 @@ def graph_for_g2o(result):
     return PoseGraph2D(vertices=vertices, edges=edges)
 
 
-def write_all(result, out_dir) -> Path:
+def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
+    """Write the run's outputs into ``out_dir`` as one atomic folder.
+
+    The trajectory, keyframes, graph and report are the run; the map and the PNG are optional: a map too
+    large for memory adapts (:func:`~rsm_graph.io.occupancy.plan_grid`), and if an optional file still
+    cannot be written the others are written anyway. Either departure is a warning appended to ``notes``
+    and listed in report.json (``warnings``, ``missing_outputs``)."""
     from .io.g2o import write_g2o
     from .io.tum import write_tum
 
     out_dir = Path(out_dir)
     t0 = time.perf_counter()
-    with atomic_directory(out_dir) as tmp:
+    warnings, missing = [], []
+    with atomic_directory(out_dir, command="run", inputs=inputs) as tmp:
         write_tum(tmp / "trajectory.tum", result.stamps, result.poses)
         write_tum(tmp / "keyframes.tum", result.keyframe_stamps, result.keyframe_poses)
         write_g2o(tmp / "graph.g2o", graph_for_g2o(result))
         out = result.config.output
         grid = None
         if out.map or out.png:
-            from .io.mapfile import write_map
-            from .io.occupancy import build_grid
+            try:
+                grid, note = _grid(result)
+                if note:
+                    warnings.append(note)
+            except (MemoryError, ValueError, OSError) as exc:
+                if out.map:
+                    missing += [{"file": n, "reason": str(exc)} for n in ("map.pgm", "map.yaml")]
+                    warnings.append(f"map.pgm and map.yaml not written: {exc}")
+            if out.map and grid is not None:
+                from .io.mapfile import write_map
 
-            # keyframe poses are laser poses: the grid must not apply the laser offset again
-            grid = build_grid(result.keyframe_poses, list(result.keyframe_scans), resolution=out.map_resolution,
-                              frame="laser")
-            if out.map:
-                write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
+                try:
+                    write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
+                except OSError as exc:
+                    missing += [{"file": n, "reason": str(exc)} for n in ("map.pgm", "map.yaml")]
+                    warnings.append(f"map.pgm and map.yaml not written: {exc}")
         if out.png:
             from .io.plot import plot_trajectory_png
 
             kf = result.keyframe_poses
-            plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories={"estimate": result.poses},
-                                loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
-                                title=Path(result.report.get("log") or "run").name)
+            try:
+                plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories={"estimate": result.poses},
+                                    loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
+                                    title=Path(result.report.get("log") or "run").name)
+            except (MemoryError, ValueError, OSError) as exc:
+                missing.append({"file": "trajectory.png", "reason": str(exc)})
+                warnings.append(f"trajectory.png not written: {exc}")
         report = dict(result.report)
         report["timings_s"] = dict(report["timings_s"], outputs=round(time.perf_counter() - t0, 4))
-        write_text(tmp / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+        report["warnings"] = list(report.get("warnings", ())) + warnings
+        report["missing_outputs"] = missing
+        write_json(tmp / "report.json", report)
+    if notes is not None:
+        notes.extend(warnings)
     return out_dir
+
+
+def _grid(result):
+    """The run's occupancy grid (from the keyframes) and the note of its plan (empty if as configured)."""
+    from .io.occupancy import build_grid, plan_grid
+
+    # keyframe poses are laser poses: the grid must not apply the laser offset again
+    scans = list(result.keyframe_scans)
+    plan = plan_grid(result.keyframe_poses, scans, resolution=result.config.output.map_resolution, frame="laser")
+    grid = build_grid(result.keyframe_poses, scans, resolution=plan.resolution, frame="laser",
+                      max_range=plan.max_range)
+    return grid, plan.note

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rsm_graph import se2
-from rsm_graph.atomic import OUTPUT_MARKER
+from rsm_graph.atomic import OUTPUT_MARKER, atomic_directory
 from rsm_graph.cli import main as cli
 from rsm_graph.errors import ConfigError, RsmError
 from rsm_graph.pipeline import PipelineConfig, load_config, run_pipeline
@@ -107,9 +107,8 @@ def test_too_short_log_is_a_clear_error_and_leaves_no_output(short_log, tmp_path
 
 def test_failure_while_writing_leaves_previous_output_untouched(short_log, tmp_path, monkeypatch):
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "old.txt").write_text("previous run")
-    (out / OUTPUT_MARKER).write_text("")  # an earlier output folder, which a run may replace
+    with atomic_directory(out, "run") as d:  # an earlier output folder of `run`, which a run may replace
+        (d / "old.txt").write_text("previous run")
     cfg = tmp_path / "c.yaml"
     cfg.write_text(NO_PICTURES)
 

@@ -2,6 +2,24 @@
 from __future__ import annotations
 
 
+
+def check_numbers(**options) -> None:
+    """Raise RsmError for the first option whose value is given but not a finite number > 0 (``nan`` and
+    ``inf`` parse as floats; refused here, before any work). Keys are option names with ``_`` for ``-``;
+    a key ending in ``_or_zero`` allows 0."""
+    import math
+
+    from ..errors import RsmError
+
+    for name, value in options.items():
+        zero = name.endswith("_or_zero")
+        flag = "--" + name.removesuffix("_or_zero").replace("_", "-")
+        if value is None:
+            continue
+        if not math.isfinite(value) or not (value >= 0 if zero else value > 0):
+            raise RsmError(f"{flag} must be a finite number {'>= 0' if zero else '> 0'}, got {value!r}")
+
+
 def add_log_arguments(parser, log_help: str = "scan log: CARMEN .clf/.log[.gz], ROS1 .bag, ROS2 bag folder or .mcap") -> None:
     parser.add_argument("log", metavar="LOG", help=log_help)
     parser.add_argument("--scan-topic", metavar="TOPIC",
@@ -22,6 +40,7 @@ def add_log_arguments(parser, log_help: str = "scan log: CARMEN .clf/.log[.gz], 
 def open_log(args):
     from ..io.scans import read_scans
 
+    check_numbers(beam_spacing_deg=args.beam_spacing_deg, range_max=args.range_max)
     return read_scans(args.log, scan_topic=args.scan_topic, odom_topic=args.odom_topic, skip_bad=args.skip_bad,
                       beam_spacing_deg=args.beam_spacing_deg, range_max=args.range_max,
                       check_stamps=not args.no_check_stamps)
@@ -36,11 +55,32 @@ def skipped_note(reader) -> str:
 
 
 def refuse_overwriting_inputs(out, *inputs) -> None:
-    """Stop before any work when an output path names one of the inputs (it would be replaced)."""
+    """Stop before any work when an output file cannot be written: it names one of the inputs (it would
+    be replaced), or its folder cannot be created."""
     import os
 
+    from ..atomic import check_output_location
     from ..errors import RsmError
 
     for path in inputs:
         if path is not None and os.path.exists(out) and os.path.exists(path) and os.path.samefile(out, path):
             raise RsmError(f"{out}: is an input of this command; choose another output path")
+    if os.path.isdir(out):
+        raise RsmError(f"{out}: is a folder; give a file name")
+    check_output_location(out)
+
+
+def refuse_clashing_outputs(**outputs) -> None:
+    """Stop before any work when two output options name the same file (one would overwrite the other)."""
+    import os
+
+    from ..errors import RsmError
+
+    seen = {}
+    for option, path in outputs.items():
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            raise RsmError(f"{path}: given to both --{seen[key]} and --{option}; choose two different files")
+        seen[key] = option.replace("_", "-")

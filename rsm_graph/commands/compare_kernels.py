@@ -58,17 +58,17 @@ def specs_from_args(args):
 
 
 def main(args) -> int:
-    import json
     import sys
 
-    from ..atomic import write_text
+    from ..atomic import write_json
     from ..errors import RsmError
     from ..io.g2o import read_graph
     from ..study.compare import compare, plot, table
     from ..study.ground_truth import read_ground_truth
     from ..study.solve import parse_method
-    from ._logargs import refuse_overwriting_inputs
+    from ._logargs import refuse_clashing_outputs, refuse_overwriting_inputs
 
+    refuse_clashing_outputs(json=args.json, plot=args.plot)
     for out in (args.json, args.plot):
         if out:
             refuse_overwriting_inputs(out, args.graph, args.ground_truth)
@@ -98,11 +98,8 @@ def main(args) -> int:
     report["ground_truth"] = args.ground_truth or report["ground_truth"]
     print(table(report))
     if args.json:
-        write_text(args.json, json.dumps(report, indent=2, allow_nan=False, default=_no_nan) + "\n")
+        write_json(args.json, report)
     if args.plot:
         plot(report, args.plot)
     return 0
 
-
-def _no_nan(obj):
-    raise TypeError(f"not JSON serialisable: {obj!r}")

@@ -11,9 +11,11 @@ DESCRIPTION = (
     "with L2 and no edge policy, and how well the front end's dynamic-point flags find the simulator's "
     "mover returns. trajectory.png shows the map, the ground truth and both estimates.")
 
-REPO = Path(__file__).resolve().parents[2]
-DATA = REPO / "data"
-DEFAULT_CONFIG = REPO / "configs" / "default.yaml"
+# The demo log and the default config ship inside the package (rsm_graph/data, rsm_graph/configs: links to
+# the checkout's data/ and configs/, copied into a wheel), so an installed rsm-graph finds them anywhere.
+PACKAGE = Path(__file__).resolve().parents[1]
+DATA = PACKAGE / "data"
+DEFAULT_CONFIG = PACKAGE / "configs" / "default.yaml"
 #: the command that made data/ (tests regenerate it and compare bytes)
 REGENERATE = "rsm-graph simulate warehouse --seed 1 --out data --name demo"
 
@@ -79,16 +81,15 @@ def _finite(d: dict) -> dict:
 
 
 def main(args) -> int:
-    import json
     import sys
     from dataclasses import replace
 
     import numpy as np
 
     from .. import se2
-    from ..atomic import atomic_directory, check_replaceable, write_text
+    from ..atomic import atomic_directory, check_replaceable, write_json
     from ..errors import InputError
-    from ..io.occupancy import build_grid
+    from ..io.occupancy import build_grid, plan_grid
     from ..io.plot import plot_trajectory_png
     from ..io.relations import read_relations
     from ..io.scans import read_scans
@@ -98,12 +99,13 @@ def main(args) -> int:
     from ..sim.simulate import read_labels
     from ..workers import spawn_pool
 
-    check_replaceable(args.out)  # a bad --out fails now, not after the two pipeline runs
     log = Path(args.log)
     if not log.exists():
         raise InputError(log, f"demo log not found (regenerate it with: {REGENERATE})")
     paths = _companions(log)
     config = load_config(args.config)
+    inputs = (log, args.config, *paths.values())
+    check_replaceable(args.out, "demo", inputs=inputs)  # a bad --out fails now, not after the two runs
     gt_stamps, gt = read_tum(paths["gt"])
     relations = read_relations(paths["relations"])
     label_stamps, labels = read_labels(paths["labels"])
@@ -147,12 +149,15 @@ def main(args) -> int:
     out = Path(args.out)
     # our own trajectory.png (ground truth and both estimates) replaces the run's
     no_png = replace(result, config=replace(result.config, output=replace(result.config.output, png=False)))
-    with atomic_directory(out) as tmp:
-        write_outputs(no_png, tmp)
+    with atomic_directory(out, "demo", inputs=inputs) as tmp:
+        notes: list[str] = []
+        write_outputs(no_png, tmp, notes=notes)
         if base is not None:
             write_tum(tmp / "trajectory_l2.tum", base[0], base[1])
+        plan = plan_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
+                         resolution=config.output.map_resolution)
         grid = build_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
-                          resolution=config.output.map_resolution)
+                          resolution=plan.resolution, max_range=plan.max_range)
         kf = result.keyframe_poses
         plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories=trajectories,
                             loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
@@ -162,6 +167,8 @@ def main(args) -> int:
                    "dynamic_points_persistence_filter": _finite({**persistence_only.__dict__,
                                                                  "f1": persistence_only.f1()}),
                    "baseline_overrides": BASELINE_OVERRIDES if base is not None else None}
-        write_text(tmp / "demo.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        write_json(tmp / "demo.json", summary)
     print("\n".join(_summary_lines(result.report, scores, detection, persistence_only, out)))
+    for note in notes:
+        print(f"warning: {note}", file=sys.stderr)
     return 0

@@ -32,9 +32,9 @@ def _relation_lines(r, tol: float) -> list[str]:
 
 def main(args) -> int:
     import dataclasses
-    import json
+    import math
 
-    from ..atomic import write_text
+    from ..atomic import write_json
     from ..errors import RsmError
     from ..io.tum import read_tum
     from ..metrics import associate, ate, relation_error, rpe
@@ -46,8 +46,8 @@ def main(args) -> int:
         refuse_overwriting_inputs(args.json, args.trajectory, args.relations, args.reference)
     if not args.relations and not args.reference:
         raise RsmError("give --relations FILE and/or --reference REF.tum")
-    if not args.tol >= 0:
-        raise RsmError(f"--tol must be >= 0, got {args.tol}")
+    if not (args.tol >= 0 and math.isfinite(args.tol)):
+        raise RsmError(f"--tol must be a finite number >= 0, got {args.tol}")
     stamps, poses = read_tum(args.trajectory)
     out: dict = {"trajectory": args.trajectory, "poses": int(len(stamps))}
     lines = []
@@ -84,5 +84,5 @@ def main(args) -> int:
         out["rpe"] = dataclasses.asdict(e)
     print("\n".join(lines))
     if args.json:
-        write_text(args.json, json.dumps(out, indent=2) + "\n")
+        write_json(args.json, out)
     return 0

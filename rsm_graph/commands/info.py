@@ -55,10 +55,9 @@ def _fmt_list(v):
 
 
 def main(args) -> int:
-    import json
     import sys
 
-    from ..atomic import write_text
+    from ..atomic import write_json
 
     if args.json:
         refuse_overwriting_inputs(args.json, args.log)
@@ -88,5 +87,5 @@ def main(args) -> int:
     if note:
         print(note, file=sys.stderr)
     if args.json:
-        write_text(args.json, json.dumps(s, indent=2) + "\n")
+        write_json(args.json, s)
     return 0

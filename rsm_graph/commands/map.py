@@ -1,7 +1,7 @@
 """`rsm-graph map`: occupancy grid (PGM + YAML for map_server) and a PNG from a log and any trajectory."""
 from __future__ import annotations
 
-from ._logargs import add_log_arguments, open_log, refuse_overwriting_inputs, skipped_note
+from ._logargs import add_log_arguments, check_numbers, open_log, skipped_note
 
 HELP = "build an occupancy grid (map.pgm + map.yaml) and map.png from a log and a TUM trajectory"
 DESCRIPTION = (HELP + ". Each scan is placed at the trajectory pose with the nearest stamp (within --tol); "
@@ -32,15 +32,16 @@ def main(args) -> int:
     from ..atomic import atomic_directory, check_replaceable
     from ..errors import RsmError
     from ..io.mapfile import write_map
-    from ..io.occupancy import build_grid
+    from ..io.occupancy import build_grid, plan_grid
     from ..io.plot import plot_trajectory_png
     from ..io.tum import read_tum
     from ..metrics import nearest_index
 
-    if not args.resolution > 0 or args.scan_step < 1 or args.beam_step < 1 or not args.tol >= 0:
-        raise RsmError("--resolution must be > 0, --tol >= 0, --scan-step and --beam-step >= 1")
-    refuse_overwriting_inputs(args.out, args.log, args.trajectory)
-    check_replaceable(args.out)  # before the (long) pass over the log
+    check_numbers(resolution=args.resolution, tol_or_zero=args.tol, max_range=args.max_range)
+    if args.scan_step < 1 or args.beam_step < 1:
+        raise RsmError("--scan-step and --beam-step must be >= 1")
+    inputs = (args.log, args.trajectory)
+    check_replaceable(args.out, "map", inputs=inputs)  # before the (long) pass over the log
     stamps, poses = read_tum(args.trajectory)
     reader = open_log(args)
     used_scans, used_poses, total = [], [], 0
@@ -52,17 +53,20 @@ def main(args) -> int:
             used_poses.append(poses[i])
     if not used_scans:
         raise RsmError(f"no scan of {args.log} has a pose in {args.trajectory} within {args.tol:g} s "
-                       f"(log stamps {reader.stats.format}; first trajectory stamp {stamps[0]!r})")
-    grid = build_grid(np.array(used_poses), used_scans, resolution=args.resolution, frame=args.frame,
-                      scan_step=args.scan_step, beam_step=args.beam_step, max_range=args.max_range)
-    with atomic_directory(args.out) as tmp:
+                       f"(log stamps {reader.stats.format}; first trajectory stamp {float(stamps[0])!r})")
+    kw = dict(frame=args.frame, scan_step=args.scan_step, beam_step=args.beam_step)
+    plan = plan_grid(np.array(used_poses), used_scans, resolution=args.resolution, max_range=args.max_range, **kw)
+    grid = build_grid(np.array(used_poses), used_scans, resolution=plan.resolution, max_range=plan.max_range, **kw)
+    with atomic_directory(args.out, "map", inputs=inputs) as tmp:
         write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
         plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={Path(args.trajectory).name: poses},
                             title=args.title or Path(args.log).name)
     h, w = grid.shape
-    print(f"map {w}x{h} cells at {args.resolution:g} m from {len(used_scans)} of {total} scans "
+    print(f"map {w}x{h} cells at {plan.resolution:g} m from {len(used_scans)} of {total} scans "
           f"-> {args.out}/map.pgm, map.yaml, map.png")
     note = skipped_note(reader)
     if note:
         print(note, file=sys.stderr)
+    if plan.note:
+        print(f"warning: {plan.note}", file=sys.stderr)
     return 0

@@ -1,6 +1,8 @@
 """`rsm-graph run LOG`: the whole pipeline on one log, outputs written atomically to a folder."""
 from __future__ import annotations
 
+from ._logargs import add_log_arguments, check_numbers, skipped_note
+
 HELP = "run the SLAM pipeline on a log (CARMEN / ROS bag): trajectory, graph, map and report"
 DESCRIPTION = (
     "Match every scan against a local submap (odometry as the guess), build a GTSAM pose graph of the "
@@ -10,27 +12,51 @@ DESCRIPTION = (
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("log", metavar="LOG", help="input log: CARMEN .clf/.log(.gz), ROS1 .bag, ROS2 bag folder or .mcap")
+    add_log_arguments(parser, "input log: CARMEN .clf/.log(.gz), ROS1 .bag, ROS2 bag folder or .mcap")
     parser.add_argument("--config", metavar="FILE", default=None, help="YAML config (keys as in configs/default.yaml); "
-                                                       "omitted keys keep their defaults")
+                                                       "omitted keys keep their defaults; the log options above "
+                                                       "override its sensor section")
     parser.add_argument("--out", metavar="DIR", default="rsm_out", help="output folder (replaced atomically)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def sensor_from_args(config, args):
+    """The config with the log options of the command line put into its sensor section."""
+    from dataclasses import replace
+
+    s = config.sensor
+    changes = {k: getattr(args, k) for k in ("scan_topic", "odom_topic", "beam_spacing_deg", "range_max")
+               if getattr(args, k) is not None}
+    if args.no_check_stamps:
+        changes["check_stamps"] = False
+    return replace(config, sensor=replace(s, **changes)) if changes else config
+
+
 def main(args) -> int:
+    import dataclasses
     import sys
-    from pathlib import Path
 
     from ..atomic import check_replaceable
-    from ..errors import InputError
-    from ..pipeline import load_config, run_pipeline, write_outputs
+    from ..io.scans import count_scans, read_scans
+    from ..pipeline import load_config, run_scans, write_outputs
+    from ..progress import Progress
 
-    if not Path(args.log).exists():
-        raise InputError(args.log, "no such file or folder")
-    config = load_config(args.config)
-    check_replaceable(args.out)  # fail now, not after minutes of matching
-    result = run_pipeline(args.log, config, progress=not args.no_progress)
-    out = write_outputs(result, args.out)
+    # everything that can be wrong with the command is found before the first scan is matched
+    check_numbers(beam_spacing_deg=args.beam_spacing_deg, range_max=args.range_max)
+    config = sensor_from_args(load_config(args.config), args)
+    check_replaceable(args.out, "run", inputs=(args.log, args.config))
+    s = config.sensor
+    reader = read_scans(args.log, scan_topic=s.scan_topic, odom_topic=s.odom_topic, skip_bad=args.skip_bad,
+                        beam_spacing_deg=s.beam_spacing_deg, range_max=s.range_max, check_stamps=s.check_stamps)
+    bar = None
+    if not args.no_progress:
+        bar = Progress(count_scans(args.log, s.scan_topic) or None, label="rsm-graph run", unit="scans")
+    result = run_scans(reader, config, bar, source=str(args.log))
+    st = reader.stats
+    result = dataclasses.replace(result, report={**result.report, "skipped_malformed": st.skipped,
+                                                 "skipped_examples": list(st.skipped_examples)})
+    notes: list[str] = []
+    out = write_outputs(result, args.out, notes=notes, inputs=(args.log, args.config))
     r = result.report
     lc = r["loop_closures"]
     kfm = r["edges"]["keyframe_matches"]
@@ -47,5 +73,10 @@ def main(args) -> int:
               f"{worst['stamp']:.3f}); report.json lists them under torn_intervals", file=sys.stderr)
     if r["backend"]["fallback"]:
         print(f"warning: {r['backend']['fallback']}", file=sys.stderr)
+    note = skipped_note(reader)
+    if note:
+        print(note, file=sys.stderr)
+    for note in notes:
+        print(f"warning: {note}", file=sys.stderr)
     print(f"outputs in {out}")
     return 0

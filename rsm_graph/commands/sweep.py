@@ -16,6 +16,17 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="DIR", help="results folder (overrides 'output' in the file)")
 
 
+def require_dask() -> None:
+    """Dask is an optional dependency (only this command uses it): a clear line when it is missing."""
+    import importlib.util
+
+    from ..errors import RsmError
+
+    if importlib.util.find_spec("distributed") is None or importlib.util.find_spec("dask") is None:
+        raise RsmError("sweep runs its cells on Dask, which is not installed; install it with: "
+                       "pip install 'rsm-graph[sweep]'")
+
+
 def main(args) -> int:
     import sys
     from pathlib import Path
@@ -25,6 +36,7 @@ def main(args) -> int:
 
     if args.workers < 1:
         raise RsmError("--workers must be >= 1")
+    require_dask()
     cfg, out = load_sweep(args.sweep)
     if args.out:
         out = Path(args.out)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import gzip
 import io
+import math
 import os
 import zlib
 from pathlib import Path
@@ -82,16 +83,32 @@ def data_lines(path: str | os.PathLike) -> Iterator[tuple[int, list[str]]]:
                 yield lines.lineno, s.split()
 
 
-def parse_floats(path, lineno: int, tokens, count: int | None, what: str, exact: bool = True) -> list[float]:
-    """``tokens`` → floats; ``count`` fields required (exactly, or at least if not ``exact``)."""
+def parse_floats(path, lineno: int, tokens, count: int | None, what: str, exact: bool = True,
+                 finite: bool = True) -> list[float]:
+    """``tokens`` → floats; ``count`` fields required (exactly, or at least if not ``exact``).
+
+    With ``finite`` (the default) ``nan`` and ``inf`` are errors too: Python's float() accepts them, but
+    no stamp, pose or measurement of these formats can be one, and past the reader they surface as
+    failures far from the line that caused them."""
     if count is not None and (len(tokens) < count or (exact and len(tokens) != count)):
         raise InputError(path, f"expected {count} fields for {what}, found {len(tokens)}", line=lineno)
     try:
-        return [float(t) for t in tokens]
+        values = [float(t) for t in tokens]
     except ValueError:
         bad = next(i for i, t in enumerate(tokens) if not _is_float(t))
         raise InputError(path, f"field {bad + 1} ({tokens[bad]!r}) of {what} is not a number",
                          line=lineno) from None
+    if finite:
+        check_finite(path, lineno, values, what, tokens)
+    return values
+
+
+def check_finite(path, lineno: int, values, what: str, tokens=None) -> None:
+    """Raise :class:`InputError` naming the first NaN or infinite value of ``values`` (a line's fields)."""
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            shown = tokens[i] if tokens is not None else v
+            raise InputError(path, f"field {i + 1} ({shown!r}) of {what} is not a finite number", line=lineno)
 
 
 def _is_float(t: str) -> bool:

@@ -52,39 +52,58 @@ FALLBACK_RANGE_MAX = 50.0
 _REAR = {"RLASER", "ROBOTLASER2", "RAWLASER2"}
 
 
+_COUNT_HINT = "the beam count in the line does not match the readings given (or the line is cut short)"
+
+
 def _stamp_after(tokens, k, path, lineno, what):
-    """The ipc stamp at token k (host and logger stamp after it are optional)."""
+    """The ipc stamp at token k (host and logger stamp after it are optional). Its position follows from
+    the counts in the line, so a count that does not match the readings shows up here: said so."""
     if len(tokens) < k + 1:
         raise InputError(path, f"{what}: line ends before the timestamp (expected at least {k + 1} fields, "
-                               f"found {len(tokens)})", line=lineno)
+                               f"found {len(tokens)}): {_COUNT_HINT}", line=lineno)
     if len(tokens) > k + 3:
         raise InputError(path, f"{what}: {len(tokens) - k - 3} unexpected extra fields after the "
-                               f"timestamp, host and logger stamp (the counts in the line do not match)",
-                         line=lineno)
+                               f"timestamp, host and logger stamp (the counts in the line do not match the "
+                               f"readings given)", line=lineno)
+    try:
+        float(tokens[k])
+    except ValueError:
+        raise InputError(path, f"{what}: field {k + 1} ({tokens[k]!r}), where the counts put the timestamp, is "
+                               f"not a number: {_COUNT_HINT} ({len(tokens)} fields, expected {k + 3})",
+                         line=lineno) from None
     return parse_floats(path, lineno, tokens[k:k + 1], None, f"{what} timestamp")[0]
 
 
-def _count(tokens, k, path, lineno, what):
+def _count(tokens, k, path, lineno, what, hint=""):
     if len(tokens) <= k:
-        raise InputError(path, f"{what}: line ends before the count field {k}", line=lineno)
+        raise InputError(path, f"{what}: line ends before the count field {k}" + (f": {hint}" if hint else ""),
+                         line=lineno)
     try:
         n = int(tokens[k])
     except ValueError:
-        raise InputError(path, f"{what}: count field {k} ({tokens[k]!r}) is not an integer", line=lineno) from None
+        raise InputError(path, f"{what}: count field {k} ({tokens[k]!r}) is not an integer"
+                               + (f": {hint}" if hint else ""), line=lineno) from None
     if n < 0:
         raise InputError(path, f"{what}: negative count {n}", line=lineno)
     return n
 
 
-def _floats(tokens, a, b, path, lineno, what):
+def _floats(tokens, a, b, path, lineno, what, finite=True):
+    """Fields a..b-1 as floats; ``finite``: NaN/inf are errors (stamps, poses, beam geometry; ranges may
+    hold them, as "no return")."""
     if len(tokens) < b:
         raise InputError(path, f"{what}: line has {len(tokens)} fields but its counts need at least {b}",
                          line=lineno)
     try:
-        return np.array(tokens[a:b], dtype=float)
+        v = np.array(tokens[a:b], dtype=float)
     except ValueError:
-        parse_floats(path, lineno, tokens[a:b], None, what)  # raises, naming the bad field
+        parse_floats(path, lineno, tokens[a:b], None, what, finite=False)  # raises, naming the bad field
         raise
+    if finite and not np.all(np.isfinite(v)):
+        i = int(np.flatnonzero(~np.isfinite(v))[0])
+        raise InputError(path, f"{what}: field {a + i + 1} of the line ({tokens[a + i]!r}) is not a finite "
+                               "number", line=lineno)
+    return v
 
 
 class _Params:
@@ -205,20 +224,25 @@ def read_carmen(path: str | os.PathLike, scan_topic: str | None = None, skip_bad
 def _parse_laser(word, tokens, path, lineno, params: _Params, spacing, range_max) -> Scan:
     if word in OLD_LASERS:
         n = _count(tokens, 1, path, lineno, word)
-        ranges = _floats(tokens, 2, 2 + n, path, lineno, word)
+        ranges = _floats(tokens, 2, 2 + n, path, lineno, word, finite=False)
         poses = _floats(tokens, 2 + n, 8 + n, path, lineno, f"{word} poses")
         stamp = _stamp_after(tokens, 8 + n, path, lineno, word)
         inc = spacing if spacing is not None else (math.pi / (n - 1) if n > 1 else 0.0)
         rmax = range_max if range_max is not None else params.range_max(word)
         return make_scan(stamp, ranges, -math.pi / 2, inc, 0.0, rmax, odom=poses[3:6],
                          laser_offset=params.offset(word), log_pose=poses[0:3], index=lineno)
-    head = _floats(tokens, 2, 7, path, lineno, f"{word} header")
+    head = _floats(tokens, 2, 7, path, lineno, f"{word} header", finite=False)
     start, _fov, res, max_r, _acc = head
+    for i, ok in enumerate((math.isfinite(start), math.isfinite(_fov), math.isfinite(res), not math.isnan(max_r))):
+        if not ok:  # the beam geometry; a max range may be +inf (no limit)
+            name = ("start angle", "field of view", "angular resolution", "max range")[i]
+            raise InputError(path, f"{word}: the {name} (field {3 + i}, {tokens[2 + i]!r}) is not a finite number",
+                             line=lineno)
     n = _count(tokens, 8, path, lineno, word)
-    ranges = _floats(tokens, 9, 9 + n, path, lineno, word)
-    n_rem = _count(tokens, 9 + n, path, lineno, f"{word} remission")
+    ranges = _floats(tokens, 9, 9 + n, path, lineno, word, finite=False)
+    n_rem = _count(tokens, 9 + n, path, lineno, f"{word} remission", hint=_COUNT_HINT)
     k = 10 + n
-    rem = _floats(tokens, k, k + n_rem, path, lineno, f"{word} remissions") if n_rem else None
+    rem = _floats(tokens, k, k + n_rem, path, lineno, f"{word} remissions", finite=False) if n_rem else None
     if rem is not None and n_rem != n:
         rem = None  # remissions of a different beam count cannot be paired with the ranges
     k += n_rem

@@ -154,3 +154,81 @@ def _linear(xy, lo, inv, w):
     col = ((xy[:, 0] - lo[0]) * inv).astype(np.int64)
     row = ((xy[:, 1] - lo[1]) * inv).astype(np.int64)
     return row * w + col
+
+
+#: grid size :func:`plan_grid` keeps to: 16 M cells (4000 × 4000, a 200 m square at 0.05 m), about 300 MB
+#: of working memory while ray casting; beyond it the map adapts instead of failing
+PLAN_MAX_CELLS = 16_000_000
+
+
+@dataclass(frozen=True)
+class GridPlan:
+    """Settings under which :func:`build_grid` fits in ``max_cells``: the requested resolution and no
+    range limit when the scans fit, else a range limit for map rays and/or a coarser resolution."""
+    resolution: float
+    max_range: float | None
+    #: why the plan departs from the request (empty when it does not); for warnings and report.json
+    note: str = ""
+
+
+def _cells(lo, hi, resolution, margin):
+    size = (hi - lo) + 2 * margin
+    return int(math.ceil(size[0] / resolution + 1)) * int(math.ceil(size[1] / resolution + 1))
+
+
+def plan_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "base", scan_step: int = 1,
+              beam_step: int = 1, max_range: float | None = None, margin: float = 1.0,
+              max_cells: int = PLAN_MAX_CELLS) -> GridPlan:
+    """How to build the grid of these scans within ``max_cells`` cells.
+
+    If every ray end fits at ``resolution``, that is the plan. Otherwise map rays are clipped at the
+    longest range that fits, but not below the median beam range of the log (stray long beams of a large
+    building are clipped; ordinary ones are not); if even that does not fit (the trajectory itself spans
+    too much), the resolution is coarsened by the smallest integer factor that fits.
+    """
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    rays = _ray_ends(poses[::scan_step], list(scans)[::scan_step], frame, beam_step, max_range, False)
+    if not rays:
+        return GridPlan(resolution, max_range)
+    origins = np.vstack([o[None, :] for o, _e, _h in rays])
+    ends = [e for _o, e, _h in rays]
+    starts = np.vstack([np.repeat(o[None, :], len(e), axis=0) for o, e, _h in rays])
+    ends = np.vstack(ends) if ends else np.zeros((0, 2))
+    vec = ends - starts
+    rng = np.hypot(vec[:, 0], vec[:, 1])
+
+    def extent(limit):
+        if limit is None or not len(ends):
+            pts = np.vstack([origins, ends])
+        else:
+            scale = np.minimum(1.0, limit / np.maximum(rng, 1e-12))
+            pts = np.vstack([origins, starts + vec * scale[:, None]])
+        return pts.min(axis=0), pts.max(axis=0)
+
+    lo, hi = extent(None)
+    if _cells(lo, hi, resolution, margin) <= max_cells:
+        return GridPlan(resolution, max_range)
+    size = f"{hi[0] - lo[0]:.0f} × {hi[1] - lo[1]:.0f} m"
+    full = _cells(lo, hi, resolution, margin)
+    floor = float(np.median(rng)) if len(rng) else 0.0
+    top = float(rng.max()) if len(rng) else 0.0
+    if floor > 0 and _cells(*extent(floor), resolution, margin) <= max_cells:
+        a, b = floor, top  # the longest range that fits, to a centimetre
+        while b - a > 0.01:
+            mid = 0.5 * (a + b)
+            a, b = (mid, b) if _cells(*extent(mid), resolution, margin) <= max_cells else (a, mid)
+        limit = math.floor(a * 100) / 100
+        return GridPlan(resolution, limit if max_range is None else min(limit, max_range),
+                        f"the map's rays span {size} ({full} cells at {resolution:g} m, more than {max_cells}): "
+                        f"map rays clipped at {limit:g} m (beam ranges: median {floor:.2f} m, max {top:.2f} m)")
+    limit = floor if floor > 0 else None
+    lo, hi = extent(limit)
+    k = 2
+    while _cells(lo, hi, resolution * k, margin) > max_cells:
+        k += 1
+    clip = f", map rays clipped at the median beam range {floor:.2f} m" if limit is not None else ""
+    if limit is not None and max_range is not None:
+        limit = min(limit, max_range)
+    return GridPlan(resolution * k, limit,
+                    f"the map's rays span {size} ({full} cells at {resolution:g} m, more than {max_cells}): "
+                    f"map resolution coarsened to {resolution * k:g} m{clip}")

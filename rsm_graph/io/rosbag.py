@@ -260,6 +260,8 @@ def read_bag(path: str | os.PathLike, scan_topic: str | None = None, odom_topic:
                     if conn.id in scan_ids:
                         d = decode_laserscan_ros1(raw) if ros1 else decode_laserscan_msg(
                             reader.deserialize(raw, conn.msgtype))
+                        _check_finite(path, index, conn.topic, stamp=d["stamp"], angle_min=d["angle_min"],
+                                      angle_increment=d["angle_increment"], range_min=d["range_min"])
                         item = (d, offset_for(d["frame"]), index)
                         if interp is None:
                             stats.n_scans += 1
@@ -269,6 +271,7 @@ def read_bag(path: str | os.PathLike, scan_topic: str | None = None, odom_topic:
                     else:
                         t, _child, pose = decode_odometry_ros1(raw) if ros1 else decode_odometry_msg(
                             reader.deserialize(raw, conn.msgtype))
+                        _check_finite(path, index, conn.topic, stamp=t, x=pose[0], y=pose[1], yaw=pose[2])
                         if last_odom_t is not None and t < last_odom_t:
                             raise InputError(path, f"odometry stamp {t!r} on {odom_t} is before the previous "
                                                    f"one ({last_odom_t!r})", line=index, what="message")
@@ -302,6 +305,13 @@ def read_bag(path: str | os.PathLike, scan_topic: str | None = None, odom_topic:
                 yield _scan_from(item, spacing, range_max, pose)
     finally:
         bag.close()
+
+
+def _check_finite(path, index, topic, **values) -> None:
+    """NaN/inf in a stamp, pose or beam geometry is a malformed message (ranges may be inf: no return)."""
+    for name, v in values.items():
+        if not math.isfinite(v):
+            raise InputError(path, f"{name} on {topic} is not a finite number ({v!r})", line=index, what="message")
 
 
 def _scan_from(item, spacing, range_max, odom) -> Scan:

@@ -102,8 +102,8 @@ class ScanReader:
             if self.check_stamps and prev is not None and not scan.stamp > prev:
                 what = "the same as" if scan.stamp == prev else "before"
                 err = InputError(self.path, f"scan stamp {scan.stamp!r} is {what} the previous scan's "
-                                            f"({prev!r}); stamps must increase (for a log without a usable "
-                                            f"clock pass check_stamps=False / --no-check-stamps)",
+                                            f"({prev!r}); stamps must increase (a log without a usable clock: "
+                                            f"--no-check-stamps, or sensor.check_stamps: false in a config)",
                                  line=scan.index, what=where)
                 if not self.skip_bad:
                     raise err

@@ -46,7 +46,7 @@ def write_ros2_bag(log, path, storage: str = "sqlite3") -> Path:
     staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         _write(log, staging / path.name, plugin, ts)
-        with atomic_directory(path) as tmp:
+        with atomic_directory(path, "ros2-bag") as tmp:
             os.rmdir(tmp)
             os.replace(staging / path.name, tmp)
     finally:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import UsageError
 from .. import se2
 
 
@@ -60,7 +61,7 @@ def follow_waypoints(waypoints: np.ndarray, cfg: MotionConfig, start_heading: fl
     """
     wps = np.asarray(waypoints, dtype=float)
     if len(wps) < 2:
-        raise ValueError("a route needs at least 2 waypoints")
+        raise UsageError("a route needs at least 2 waypoints")
     heading = (np.arctan2(*(wps[1] - wps[0])[::-1]) if start_heading is None else start_heading)
     pose = np.array([wps[0, 0], wps[0, 1], heading])
     w_max = np.deg2rad(cfg.turn_rate_deg)

@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from ..config import from_dict
-from ..errors import ConfigError, InputError
+from ..errors import ConfigError, InputError, UsageError
 from .geometry import box_segments
 
 _EMPTY_SEG = np.zeros((0, 4))
@@ -191,9 +191,9 @@ class Relocated:
 
     def __post_init__(self):
         if len(self.poses) < 1 or len(self.times) != len(self.poses) - 1:
-            raise ValueError("relocated: need N poses and N-1 times")
+            raise UsageError("relocated: need N poses and N-1 times")
         if list(self.times) != sorted(self.times):
-            raise ValueError("relocated: times must increase")
+            raise UsageError("relocated: times must increase")
 
     def is_moving(self, t: float) -> bool:
         return False

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import UsageError
 from .. import se2
 from .geometry import box_segments, polyline_segments, raycast
 
@@ -120,7 +121,7 @@ _BUILDERS = {"room": _room, "warehouse": _warehouse, "corridor": _corridor}
 
 def make_world(kind: str, rng) -> World:
     if kind not in _BUILDERS:
-        raise ValueError(f"unknown scene kind {kind!r}; choose from {', '.join(KINDS)}")
+        raise UsageError(f"unknown scene kind {kind!r}; choose from {', '.join(KINDS)}")
     return _BUILDERS[kind](rng)
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import UsageError
 from .. import se2
 from ..atomic import write_bytes
 from .lidar import LidarConfig, laser_pose, measure
@@ -84,7 +85,7 @@ def generate(world: World, config: SimConfig = SimConfig(), seed: int = 0, route
     crowd_rng, odom_rng, lidar_rng, rel_rng = _streams(seed, 4)
     route = world.route if route is None else np.asarray(route, dtype=float)
     if len(route) < 2:
-        raise ValueError(f"world {world.name!r} has no route (need at least 2 waypoints)")
+        raise UsageError(f"world {world.name!r} has no route (need at least 2 waypoints)")
     lid = config.lidar
     steps = follow_waypoints(route, config.motion, max_time=config.duration)
     dt = config.motion.dt

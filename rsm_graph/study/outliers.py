@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import UsageError
 from ..io.g2o import Edge, PoseGraph2D
 
 MODES = ("random", "local", "random-group", "local-group")
@@ -39,9 +40,9 @@ class OutlierSpec:
 
     def __post_init__(self):
         if self.mode not in MODES:
-            raise ValueError(f"unknown outlier mode {self.mode!r}; valid modes: {', '.join(MODES)}")
+            raise UsageError(f"unknown outlier mode {self.mode!r}; valid modes: {', '.join(MODES)}")
         if (self.count is None) == (self.percent is None):
-            raise ValueError("give exactly one of an outlier count or an outlier percentage")
+            raise UsageError("give exactly one of an outlier count or an outlier percentage")
 
     def n_edges(self, n_loop_closures: int) -> int:
         if self.count is not None:
@@ -62,14 +63,14 @@ def parse_specs(text: str, group_size: int = 10, window: int = 50) -> list[Outli
     for item in filter(None, (s.strip() for s in text.split(","))):
         mode, sep, amount = item.partition(":")
         if not sep:
-            raise ValueError(f"outlier mix item {item!r}: expected MODE:COUNT or MODE:PERCENT%")
+            raise UsageError(f"outlier mix item {item!r}: expected MODE:COUNT or MODE:PERCENT%")
         try:
             if amount.endswith("%"):
                 specs.append(OutlierSpec(mode, percent=float(amount[:-1]), group_size=group_size, window=window))
             else:
                 specs.append(OutlierSpec(mode, count=int(amount), group_size=group_size, window=window))
         except ValueError as exc:
-            raise ValueError(f"outlier mix item {item!r}: {exc}") from None
+            raise UsageError(f"outlier mix item {item!r}: {exc}") from None
     return specs
 
 
@@ -113,7 +114,7 @@ def inject(graph: PoseGraph2D, specs, seed: int = 0) -> Corrupted:
             k = min(size, total)
             start = _endpoints(rng, ids, spec, k)
             if start is None:
-                raise ValueError(f"graph with {len(ids)} poses is too small for {spec.mode} outliers "
+                raise UsageError(f"graph with {len(ids)} poses is too small for {spec.mode} outliers "
                                  f"(group size {k})")
             z = np.array([rng.normal(0, SIGMA_XY), rng.normal(0, SIGMA_XY), rng.normal(0, SIGMA_THETA)])
             # step along the sorted id list; ids differ at least as much as positions, so no pair is odometry

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree  # imported here so that its one-off import cost is not timed in solve()
 
+from ..errors import UsageError
 from .. import se2
 from ..backend import noise
 
@@ -141,9 +142,9 @@ def parse_method(text: str) -> Method:
         try:
             constant = float(const)
         except ValueError:
-            raise ValueError(f"method {text!r}: kernel constant {const!r} is not a number") from None
+            raise UsageError(f"method {text!r}: kernel constant {const!r} is not a number") from None
         if not constant > 0:
-            raise ValueError(f"method {text!r}: kernel constant must be > 0")
+            raise UsageError(f"method {text!r}: kernel constant must be > 0")
     screened = name.startswith("screened")
     base = name[len("screened"):].lstrip("-") if screened else name
     if screened and not base:
@@ -155,7 +156,7 @@ def parse_method(text: str) -> Method:
                       constant=constant, screened=screened)
     if base not in noise.KERNELS:
         valid = ", ".join(sorted(set(noise.KERNELS) | set(ALIASES) | set(GNC_LOSSES)))
-        raise ValueError(f"unknown method {text!r}; valid: {valid}, and screened[-KERNEL] (our method)")
+        raise UsageError(f"unknown method {text!r}; valid: {valid}, and screened[-KERNEL] (our method)")
     return Method(text.strip(), kernel=base, constant=constant, screened=screened)
 
 

@@ -28,7 +28,7 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..atomic import write_text
+from ..atomic import write_json, write_text
 from ..config import from_dict, load_yaml
 from ..errors import ConfigError
 
@@ -187,9 +187,9 @@ def write_results(out_dir: Path, rows: list[dict], total: int) -> None:
         w.writerow(r)
     write_text(out_dir / "results.csv", buf.getvalue())
     done = sum(r["status"] == "ok" for r in rows)
-    write_text(out_dir / "results.json", json.dumps(
-        {"cells": total, "ok": done, "failed": sum(r["status"] == "failed" for r in rows), "rows": rows},
-        indent=1) + "\n")
+    write_json(out_dir / "results.json",
+               {"cells": total, "ok": done, "failed": sum(r["status"] == "failed" for r in rows), "rows": rows},
+               indent=1)
 
 
 def run_sweep(cfg: SweepConfig, out_dir: Path, scheduler: str | None = None, workers: int | None = None,
