@@ -44,16 +44,18 @@ def main(args) -> int:
     check_replaceable(args.out, "map", inputs=inputs)  # before the (long) pass over the log
     stamps, poses = read_tum(args.trajectory)
     reader = open_log(args)
-    used_scans, used_poses, total = [], [], 0
+    used_scans, used_poses, total, span = [], [], 0, [None, None]
     for scan in reader:
         total += 1
+        span = [scan.stamp if span[0] is None else span[0], scan.stamp]
         i = int(nearest_index(stamps, [scan.stamp], args.tol)[0])
         if i >= 0:
             used_scans.append(scan)
             used_poses.append(poses[i])
     if not used_scans:
         raise RsmError(f"no scan of {args.log} has a pose in {args.trajectory} within {args.tol:g} s "
-                       f"(log stamps {reader.stats.format}; first trajectory stamp {float(stamps[0])!r})")
+                       f"(log stamps {span[0]:.3f} to {span[1]:.3f}; trajectory stamps {float(stamps[0]):.3f} to "
+                       f"{float(stamps[-1]):.3f})")
     kw = dict(frame=args.frame, scan_step=args.scan_step, beam_step=args.beam_step)
     plan = plan_grid(np.array(used_poses), used_scans, resolution=args.resolution, max_range=args.max_range, **kw)
     grid = build_grid(np.array(used_poses), used_scans, resolution=plan.resolution, max_range=plan.max_range, **kw)

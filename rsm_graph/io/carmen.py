@@ -88,7 +88,13 @@ def _count(tokens, k, path, lineno, what, hint=""):
     return n
 
 
-def _floats(tokens, a, b, path, lineno, what, finite=True):
+_FLASER_POSES = ("laser x", "laser y", "laser theta", "odometry x", "odometry y", "odometry theta")
+_ROBOTLASER_POSES = ("laser x", "laser y", "laser theta", "odometry x", "odometry y", "odometry theta", "tv", "rv",
+                     "forward safety", "side safety", "turn axis")
+_ODOM = ("x", "y", "theta", "tv", "rv", "acceleration")
+
+
+def _floats(tokens, a, b, path, lineno, what, finite=True, names=()):
     """Fields a..b-1 as floats; ``finite``: NaN/inf are errors (stamps, poses, beam geometry; ranges may
     hold them, as "no return")."""
     if len(tokens) < b:
@@ -101,8 +107,8 @@ def _floats(tokens, a, b, path, lineno, what, finite=True):
         raise
     if finite and not np.all(np.isfinite(v)):
         i = int(np.flatnonzero(~np.isfinite(v))[0])
-        raise InputError(path, f"{what}: field {a + i + 1} of the line ({tokens[a + i]!r}) is not a finite "
-                               "number", line=lineno)
+        name = f"the {names[i]} (field {a + i + 1}" if i < len(names) else f"field {a + i + 1} of the line ("
+        raise InputError(path, f"{what}: {name}, {tokens[a + i]!r}) is not a finite number", line=lineno)
     return v
 
 
@@ -201,7 +207,7 @@ def read_carmen(path: str | os.PathLike, scan_topic: str | None = None, skip_bad
                             stats.n_scans += 1
                             yield with_odom(s, pose)
                 elif word == "ODOM" and interp is not None:
-                    v = _floats(tokens, 1, 7, path, lineno, "ODOM")
+                    v = _floats(tokens, 1, 7, path, lineno, "ODOM", names=_ODOM)
                     t = _stamp_after(tokens, 7, path, lineno, "ODOM")
                     if last_odom_t is not None and t < last_odom_t:
                         raise InputError(path, f"ODOM stamp {t!r} is before the previous one ({last_odom_t!r})",
@@ -225,7 +231,7 @@ def _parse_laser(word, tokens, path, lineno, params: _Params, spacing, range_max
     if word in OLD_LASERS:
         n = _count(tokens, 1, path, lineno, word)
         ranges = _floats(tokens, 2, 2 + n, path, lineno, word, finite=False)
-        poses = _floats(tokens, 2 + n, 8 + n, path, lineno, f"{word} poses")
+        poses = _floats(tokens, 2 + n, 8 + n, path, lineno, f"{word} poses", names=_FLASER_POSES)
         stamp = _stamp_after(tokens, 8 + n, path, lineno, word)
         inc = spacing if spacing is not None else (math.pi / (n - 1) if n > 1 else 0.0)
         rmax = range_max if range_max is not None else params.range_max(word)
@@ -249,7 +255,7 @@ def _parse_laser(word, tokens, path, lineno, params: _Params, spacing, range_max
     inc = spacing if spacing is not None else res
     rmax = range_max if range_max is not None else max_r
     if word in ROBOT_LASERS:
-        poses = _floats(tokens, k, k + 11, path, lineno, f"{word} poses")
+        poses = _floats(tokens, k, k + 11, path, lineno, f"{word} poses", names=_ROBOTLASER_POSES)
         stamp = _stamp_after(tokens, k + 11, path, lineno, word)
         from ..se2 import between
 

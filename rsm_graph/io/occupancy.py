@@ -221,14 +221,21 @@ def plan_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "ba
         return GridPlan(resolution, limit if max_range is None else min(limit, max_range),
                         f"the map's rays span {size} ({full} cells at {resolution:g} m, more than {max_cells}): "
                         f"map rays clipped at {limit:g} m (beam ranges: median {floor:.2f} m, max {top:.2f} m)")
-    limit = floor if floor > 0 else None
-    lo, hi = extent(limit)
-    k = 2
-    while _cells(lo, hi, resolution * k, margin) > max_cells:
-        k += 1
+    def factor(limit):
+        lo, hi = extent(limit)
+        k = 2
+        while _cells(lo, hi, resolution * k, margin) > max_cells:
+            k += 1
+        return k
+
+    # the trajectory itself spans too much: coarser cells, with the rays clipped at the median beam range
+    # only where that saves a resolution step (otherwise every ray is kept)
+    k, limit = factor(None), None
+    if floor > 0 and factor(floor) < k:
+        k, limit = factor(floor), floor
+    res = round(resolution * k, 9)
     clip = f", map rays clipped at the median beam range {floor:.2f} m" if limit is not None else ""
-    if limit is not None and max_range is not None:
-        limit = min(limit, max_range)
-    return GridPlan(resolution * k, limit,
-                    f"the map's rays span {size} ({full} cells at {resolution:g} m, more than {max_cells}): "
-                    f"map resolution coarsened to {resolution * k:g} m{clip}")
+    if max_range is not None:
+        limit = max_range if limit is None else min(limit, max_range)
+    return GridPlan(res, limit, f"the map's rays span {size} ({full} cells at {resolution:g} m, more than "
+                                f"{max_cells}): map resolution coarsened to {res:g} m{clip}")

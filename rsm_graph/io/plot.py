@@ -28,9 +28,9 @@ def plot_trajectory_png(path: str | os.PathLike, grid: OccupancyGrid | None = No
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     if grid is not None:
-        tri = grid.trinary()
-        shade = np.where(tri == 1, 0.0, np.where(tri == 0, 1.0, 0.8))
-        ax.imshow(shade, cmap="gray", vmin=0.0, vmax=1.0, origin="lower", extent=grid.extent(),
+        code, extent = _display_codes(grid, 2 * dpi * size_in)
+        shade = np.array([0.0, 1.0, 0.8])[code]
+        ax.imshow(shade, cmap="gray", vmin=0.0, vmax=1.0, origin="lower", extent=extent,
                   interpolation="nearest")
     colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
     for i, (label, poses) in enumerate((trajectories or {}).items()):
@@ -55,6 +55,24 @@ def plot_trajectory_png(path: str | os.PathLike, grid: OccupancyGrid | None = No
     fig.tight_layout()
     with atomic_write(path, "wb") as fh:
         fig.savefig(fh, format="png")
+
+
+def _display_codes(grid: OccupancyGrid, max_px: float):
+    """Cell codes (0 occupied, 1 free, 2 unknown) for drawing, and their extent. A grid with more cells
+    than about twice the picture's pixels is reduced in k × k blocks first (a block is occupied if any
+    cell is, else free if any cell is): the picture cannot show more, and matplotlib would resample the
+    full grid at many times its memory."""
+    tri = grid.trinary()
+    code = np.where(tri == 1, 0, np.where(tri == 0, 1, 2)).astype(np.int8)
+    h, w = code.shape
+    k = int(np.ceil(max(h, w) / max_px))
+    x0, _x1, y0, _y1 = grid.extent()
+    if k > 1:
+        ph, pw = -h % k, -w % k
+        code = np.pad(code, ((0, ph), (0, pw)), constant_values=2)
+        code = code.reshape((h + ph) // k, k, (w + pw) // k, k).min(axis=(1, 3))
+        h, w = h + ph, w + pw
+    return code, (x0, x0 + w * grid.resolution, y0, y0 + h * grid.resolution)
 
 
 def _figsize(grid, trajectories, width):
