@@ -146,3 +146,34 @@ def test_bad_arguments():
         build_grid([(0, 0, 0), (1, 0, 0)], s)
     with pytest.raises(ValueError, match="exceeds"):
         build_grid([(0, 0, 0)], s, resolution=0.0001)
+
+
+def test_plan_clips_stray_long_beams_before_coarsening():
+    """A room with a few beams reaching 80 m (through a window, say): the stray rays would make the grid
+    ~300× larger; the plan clips map rays at a range that fits and keeps the resolution."""
+    import dataclasses
+
+    from rsm_graph.io.occupancy import plan_grid
+
+    poses = [(0.0, 0.0, 0.0), (3.0, 1.5, 1.0)]
+    scans = []
+    for s in _room_scans(poses, max_range=100.0):
+        r = s.ranges.copy()
+        r[::97] = 80.0
+        scans.append(dataclasses.replace(s, ranges=r, valid=r > 0.05))
+    cap = 200_000
+    with pytest.raises(ValueError, match="exceeds"):
+        build_grid(poses, scans, resolution=0.05, frame="laser", max_cells=cap)
+    plan = plan_grid(poses, scans, resolution=0.05, frame="laser", max_cells=cap)
+    assert plan.resolution == 0.05 and "clipped" in plan.note
+    median = float(np.median([np.median(s.ranges) for s in scans]))
+    assert median <= plan.max_range < 80.0
+    grid = build_grid(poses, scans, resolution=plan.resolution, frame="laser", max_range=plan.max_range,
+                      max_cells=cap)
+    assert grid.log_odds.size <= cap
+    r, c = grid.world_to_cell([[7.0 - 0.02, 1.0]])[0]  # the room's right wall is still drawn
+    assert grid.trinary()[r, c] == 1
+    wide = plan_grid([(0.0, 0.0, 0.0), (600.0, 400.0, 0.0)], _room_scans([(0, 0, 0), (0, 0, 0)]),
+                     resolution=0.05, frame="laser", max_cells=cap)
+    assert wide.resolution > 0.05 and "coarsened" in wide.note
+    assert plan_grid(poses[:1], _room_scans(poses[:1]), resolution=0.05, max_cells=cap).note == ""

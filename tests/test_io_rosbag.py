@@ -21,7 +21,7 @@ def _quat(yaw):
 
 def write_ros2_bag(path: Path, scans_topics=("/scan",), odom=True, mcap=False, static=True,
                    scan_stamps=(1.05, 1.25, 1.45), odom_stamps=(1.0, 1.1, 1.2, 1.3, 1.4, 1.5),
-                   time_increment=0.0):
+                   time_increment=0.0, odom_pose=lambda t: (t, 0.0, t), angle_increment=0.5):
     """A tiny ROS2 bag: LaserScans (5 beams), odometry moving along x and turning, and /tf_static
     base_link → mount (x=0.1, yaw=π/2) → laser (x=0.05)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -55,7 +55,8 @@ def write_ros2_bag(path: Path, scans_topics=("/scan",), odom=True, mcap=False, s
         for recv, _i, t, kind in sorted(events):
             ns = int(recv * 1e9)
             if kind == "odom":
-                pose = T["geometry_msgs/msg/Pose"](position=Pt(x=t, y=0.0, z=0.0), orientation=Quat(*_quat(t)))
+                x, y, yaw = odom_pose(t)
+                pose = T["geometry_msgs/msg/Pose"](position=Pt(x=x, y=y, z=0.0), orientation=Quat(*_quat(yaw)))
                 pwc = T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36))
                 tw = T["geometry_msgs/msg/TwistWithCovariance"](
                     twist=T["geometry_msgs/msg/Twist"](linear=Vec3(x=0.0, y=0.0, z=0.0),
@@ -66,7 +67,7 @@ def write_ros2_bag(path: Path, scans_topics=("/scan",), odom=True, mcap=False, s
             else:
                 for c in scan_c:
                     m = T["sensor_msgs/msg/LaserScan"](
-                        header=hdr(t, "laser"), angle_min=-1.0, angle_max=1.0, angle_increment=0.5,
+                        header=hdr(t, "laser"), angle_min=-1.0, angle_max=1.0, angle_increment=angle_increment,
                         time_increment=time_increment, scan_time=0.1, range_min=0.2, range_max=10.0,
                         ranges=np.array([1.0, 0.1, 10.0, np.nan, 3.0], dtype=np.float32),
                         intensities=np.array([], dtype=np.float32))
@@ -185,6 +186,19 @@ def test_odometry_going_back_is_an_error_naming_the_message(tmp_path):
         list(read_scans(bag))
     r = read_scans(bag, skip_bad=True)
     assert len(list(r)) == 3 and r.stats.skipped == 1
+
+
+def test_non_finite_odometry_or_beam_geometry_is_an_error_naming_the_message(tmp_path):
+    bag = write_ros2_bag(tmp_path / "b", odom_pose=lambda t: (float("nan") if t == 1.2 else t, 0.0, t))
+    with pytest.raises(InputError, match=r"\(message \d+\): x on /odom is not a finite number"):
+        list(read_scans(bag))
+    r = read_scans(bag, skip_bad=True)
+    scans = list(r)
+    assert len(scans) == 3 and r.stats.skipped == 1 and all(s.odom is not None for s in scans)
+    assert all(np.isfinite(s.odom_xyt()).all() for s in scans)
+    bag = write_ros2_bag(tmp_path / "c", angle_increment=float("nan"))
+    with pytest.raises(InputError, match=r"angle_increment on /scan is not a finite number"):
+        list(read_scans(bag))
 
 
 def test_reader_closes_early_as_context_manager(tmp_path):
