@@ -36,8 +36,12 @@ def main(args) -> int:
     from ..errors import InputError, RsmError
     from ..pipeline import load_config
 
+    from ._logargs import refuse_overwriting_inputs
+
     if not Path(args.log).exists():
         raise InputError(args.log, "no such file or folder")
+    if args.out:
+        refuse_overwriting_inputs(args.out, args.log, args.config)  # now, not after the calibration runs
     if args.workers < 1:
         raise RsmError("--workers must be >= 1")
     if args.span is not None and args.span <= 0:

@@ -31,6 +31,7 @@ def main(args) -> int:
     import sys
     from pathlib import Path
 
+    from ..atomic import check_output_location
     from ..errors import RsmError
     from ..study.sweep import load_sweep, run_sweep
 
@@ -40,6 +41,8 @@ def main(args) -> int:
     cfg, out = load_sweep(args.sweep)
     if args.out:
         out = Path(args.out)
+    if not out.is_dir():
+        check_output_location(out)  # a results folder that cannot be made fails before the first cell
     try:
         stats = run_sweep(cfg, out, scheduler=args.scheduler, workers=args.workers,
                           report=lambda s: print(s, flush=True))
