@@ -83,7 +83,7 @@ def _is_pd(m: np.ndarray) -> bool:
 
 
 def _floats(path, lineno, parts, n, what):
-    vals = parse_floats(path, lineno, parts, n, what)
+    vals = parse_floats(path, lineno, parts, n, what, finite=False)
     if not np.all(np.isfinite(vals)):
         raise InputError(path, f"{what}: non-finite value", lineno)
     return vals

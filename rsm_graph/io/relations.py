@@ -32,7 +32,7 @@ def read_relations(path) -> Relations:
             s = line.strip()
             if not s or s.startswith("#"):
                 continue
-            vals = parse_floats(path, lineno, s.split(), 8, "relation (t1 t2 x y z roll pitch yaw)")
+            vals = parse_floats(path, lineno, s.split(), 8, "relation (t1 t2 x y z roll pitch yaw)", finite=False)
             if not all(np.isfinite(vals)):
                 raise InputError(path, "non-finite value in relation", lineno)
             rows.append((vals[0], vals[1], vals[2], vals[3], vals[7]))

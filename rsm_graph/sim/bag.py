@@ -47,8 +47,8 @@ def write_ros2_bag(log, path, storage: str = "sqlite3") -> Path:
     try:
         _write(log, staging / path.name, plugin, ts)
         with atomic_directory(path, "ros2-bag") as tmp:
-            os.rmdir(tmp)
-            os.replace(staging / path.name, tmp)
+            for entry in (staging / path.name).iterdir():
+                os.replace(entry, tmp / entry.name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return path
