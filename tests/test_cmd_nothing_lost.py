@@ -180,6 +180,22 @@ def test_a_600_by_400_m_map_is_written_coarser_with_a_warning(small, tmp_path, c
     assert 600 / 0.15 < w < 620 / 0.15 and 400 / 0.15 < h < 420 / 0.15
 
 
+@pytest.mark.slow
+def test_run_whose_map_would_not_fit_writes_it_coarser_and_says_so(small, tmp_path, capsys):
+    """The run's own map (the case of the large building): at 2 mm the 30 m × 24 m map would be ~180 M
+    cells, which stopped the run with 'build_grid: ... exceeds' after all the matching."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("output:\n  map_resolution: 0.002\n  png: false\n")
+    out = tmp_path / "o"
+    assert main(["run", str(small[0]), "--config", str(cfg), "--out", str(out), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: the map's rays span" in err and "coarsened to" in err, err
+    report = json.loads((out / "report.json").read_text())
+    assert len(report["warnings"]) == 1 and "coarsened" in report["warnings"][0]
+    assert report["missing_outputs"] == []
+    assert {"map.pgm", "map.yaml", "trajectory.tum"} <= {p.name for p in out.iterdir()}
+
+
 def test_an_optional_output_that_cannot_be_written_leaves_the_rest(small, tmp_path, capsys, monkeypatch):
     def disk_full(path, *a, **k):
         raise OSError(28, "No space left on device", str(path))

@@ -223,7 +223,7 @@ def plan_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "ba
                         f"map rays clipped at {limit:g} m (beam ranges: median {floor:.2f} m, max {top:.2f} m)")
     def factor(limit):
         lo, hi = extent(limit)
-        k = 2
+        k = max(2, int(math.sqrt(_cells(lo, hi, resolution, margin) / max_cells)))
         while _cells(lo, hi, resolution * k, margin) > max_cells:
             k += 1
         return k
