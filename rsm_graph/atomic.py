@@ -320,20 +320,30 @@ def atomic_directory(path: str | os.PathLike, command: str = "output",
 
 
 def _swap(tmp: Path, path: Path, files: list[str]) -> None:
-    old = None
-    if path.exists():
-        marker = read_marker(path)
-        keep = _foreign(path, marker) if marker else [e.name for e in path.iterdir()]
-        clash = sorted(set(keep) & set(files))
-        if clash:
-            raise OutputError(path, f"{clash[0]!r} appeared in the folder while this run wrote its outputs; "
-                                    "nothing was replaced (move it away and run again)")
-        for name in keep:  # kept: added while we worked (or an empty folder's hidden nothing)
-            os.replace(path / name, tmp / name)
-        old = Path(tempfile.mkdtemp(prefix=_temp_prefix(path), suffix=".old", dir=path.parent))
-        os.rmdir(old)
-        os.replace(path, old)
-    os.replace(tmp, path)
+    """Put the filled ``tmp`` in place of ``path``; on any failure on the way, leave ``path`` as it was."""
+    old, moved = None, []
+    try:
+        if path.exists():
+            marker = read_marker(path)
+            keep = _foreign(path, marker) if marker else [e.name for e in path.iterdir()]
+            clash = sorted(set(keep) & set(files))
+            if clash:
+                raise OutputError(path, f"{clash[0]!r} appeared in the folder while this run wrote its outputs; "
+                                        "nothing was replaced (move it away and run again)")
+            for name in keep:  # kept: added while we worked (they stay unlisted in the new marker)
+                os.replace(path / name, tmp / name)
+                moved.append(name)
+            old = Path(tempfile.mkdtemp(prefix=_temp_prefix(path), suffix=".old", dir=path.parent))
+            os.rmdir(old)
+            os.replace(path, old)
+        os.replace(tmp, path)
+    except BaseException:
+        if old is not None and not path.exists():
+            os.replace(old, path)  # the previous folder goes back
+        for name in moved:
+            with contextlib.suppress(OSError):
+                os.replace(tmp / name, path / name)
+        raise
     if old is not None:
         _remove_output(old)
         with contextlib.suppress(OSError):
