@@ -130,6 +130,22 @@ def test_out_under_a_file_fails_before_the_pipeline(small, tmp_path, capsys, no_
     _one_line(capsys, "somefile", "is a file")
 
 
+@pytest.mark.parametrize("argv", [
+    ["simulate", "warehouse", "--out", "{bad}"],
+    ["calibrate", "{log}", "--out", "{bad}/s.yaml"],
+    ["info", "{log}", "--json", "{bad}/i.json"],
+    ["eval", "{traj}", "--reference", "{traj}", "--json", "{bad}/e.json"],
+    ["map", "{log}", "{traj}", "--out", "{bad}"],
+    ["demo", "--out", "{bad}"],
+])
+def test_every_command_checks_its_output_location_first(small, tmp_path, capsys, argv):
+    (tmp_path / "somefile").write_text("x")
+    bad = tmp_path / "somefile" / "x"
+    values = dict(bad=bad, log=small[0], traj=small[1] / "trajectory.tum")
+    assert main([a.format(**values) for a in argv]) == 2
+    _one_line(capsys, "somefile", "is a file")
+
+
 @pytest.mark.parametrize("yaml_text, key", [("keyframes:\n  distance: .nan\n", "keyframes.distance"),
                                             ("preprocess:\n  voxel: .inf\n", "preprocess.voxel")])
 def test_non_finite_config_values_fail_before_the_pipeline(small, tmp_path, capsys, no_pipeline, yaml_text, key):

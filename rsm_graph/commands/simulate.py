@@ -52,6 +52,10 @@ def main(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise RsmError(f"--out {args.out}: exists and is not a folder")
+    if not out.exists():
+        from ..atomic import check_output_location
+
+        check_output_location(out)  # now, not after the simulation
     world = load_world(args.world)
     name = args.name or world.name
     if Path(name).name != name or name in (".", ".."):
