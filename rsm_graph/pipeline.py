@@ -60,8 +60,7 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
     if progress is not None:
         progress.close()
     if len(tracker.keyframes) < 2:
-        raise RsmError(f"{source or 'log'}: too short to match: {len(tracker.scans)} scans, "
-                       f"{len(tracker.keyframes)} with at least {config.preprocess.min_points} usable points")
+        raise RsmError(f"{source or 'log'}: too short to match: {_too_short(tracker, config)}")
     t0 = time.perf_counter()
     solution = closer.solve(tracker.travelled)
     timings["optimization"] += time.perf_counter() - t0
@@ -84,11 +83,26 @@ def loop_closer(tracker: Tracker, config: PipelineConfig) -> LoopCloser:
                       tracker.map_keyframes)
 
 
-def write_outputs(result: RunResult, out_dir):
-    """Write every output file into ``out_dir`` atomically (the folder appears complete or not at all)."""
+def write_outputs(result: RunResult, out_dir, notes: list | None = None, inputs=()):
+    """Write every output file into ``out_dir`` atomically (the folder appears complete or not at all);
+    warnings (an adapted map, an optional file not written) are appended to ``notes``; ``inputs`` are
+    paths the folder must not hold (see :func:`rsm_graph.atomic.check_replaceable`)."""
     from .outputs import write_all
 
-    return write_all(result, out_dir)
+    return write_all(result, out_dir, notes=notes, inputs=inputs)
+
+
+def _too_short(tracker: Tracker, config: PipelineConfig) -> str:
+    """Why a log gave fewer than two keyframes: too few usable scans, or a sensor that hardly moves."""
+    n = len(tracker.scans)
+    usable = n - tracker.stats.skipped_scans
+    if usable < 2:
+        return f"{n} scans, {usable} with at least {config.preprocess.min_points} usable points"
+    k = config.keyframes
+    return (f"{n} scans, {usable} with at least {config.preprocess.min_points} usable points, but they make "
+            f"only {len(tracker.keyframes)} keyframe: the sensor hardly moves (a keyframe needs {k.distance:g} m"
+            + (f", {k.angle:g} deg or {k.time:g} s" if k.time > 0 else f" or {k.angle:g} deg")
+            + " since the last; keyframes.* in the config)")
 
 
 def _timed(scans: Iterable, timings: dict):

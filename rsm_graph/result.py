@@ -94,6 +94,10 @@ class RunReport:
     torn_intervals: tuple  # of TornReport
     timings_s: dict  # stage → seconds
     config: dict  # the run's config as plain data
+    skipped_malformed: int = 0  # records the reader skipped under --skip-bad
+    skipped_examples: tuple = ()  # a few of them, "file:line: why"
+    warnings: tuple = ()  # departures from the configured outputs (an adapted map, a file not written)
+    missing_outputs: tuple = ()  # ({"file": name, "reason": why}, ...) optional files that could not be written
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

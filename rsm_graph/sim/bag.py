@@ -46,9 +46,9 @@ def write_ros2_bag(log, path, storage: str = "sqlite3") -> Path:
     staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         _write(log, staging / path.name, plugin, ts)
-        with atomic_directory(path) as tmp:
-            os.rmdir(tmp)
-            os.replace(staging / path.name, tmp)
+        with atomic_directory(path, "ros2-bag") as tmp:
+            for entry in (staging / path.name).iterdir():
+                os.replace(entry, tmp / entry.name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return path

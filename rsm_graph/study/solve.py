@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial import cKDTree  # imported here so that its one-off import cost is not timed in solve()
 
 from .. import chi2, se2
+from ..errors import UsageError
 from ..backend import noise
 from ..backend.graph import values_to_array
 
@@ -133,9 +134,9 @@ def parse_method(text: str) -> Method:
         try:
             constant = float(const)
         except ValueError:
-            raise ValueError(f"method {text!r}: kernel constant {const!r} is not a number") from None
+            raise UsageError(f"method {text!r}: kernel constant {const!r} is not a number") from None
         if not constant > 0:
-            raise ValueError(f"method {text!r}: kernel constant must be > 0")
+            raise UsageError(f"method {text!r}: kernel constant must be > 0")
     screened = name.startswith("screened")
     base = name[len("screened"):].lstrip("-") if screened else name
     if screened and not base:
@@ -147,7 +148,7 @@ def parse_method(text: str) -> Method:
                       constant=constant, screened=screened)
     if base not in noise.KERNELS:
         valid = ", ".join(sorted(set(noise.KERNELS) | set(ALIASES) | set(GNC_LOSSES)))
-        raise ValueError(f"unknown method {text!r}; valid: {valid}, and screened[-KERNEL] (our method)")
+        raise UsageError(f"unknown method {text!r}; valid: {valid}, and screened[-KERNEL] (our method)")
     return Method(text.strip(), kernel=base, constant=constant, screened=screened)
 
 
