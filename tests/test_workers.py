@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import signal
 
+import pytest
+
 from rsm_graph.workers import spawn_pool
 
 
@@ -10,14 +12,25 @@ def _sigint_handler(_):
     return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
 
 
-def test_spawned_workers_ignore_ctrl_c():
-    pool = spawn_pool(2)
+# The test process's own SIGINT disposition comes from whoever started it: a job put in the background by
+# a non-interactive shell (`make test &` in a script, some CI runners) starts with SIGINT ignored, and a
+# spawned worker inherits that through exec whatever its initializer does. So the test sets the parent's
+# handler itself: with Python's default handler the workers' check is the real one; with SIGINT ignored
+# (a background start) it checks that spawn_pool leaves the parent's handler alone.
+@pytest.mark.parametrize("parent", [signal.default_int_handler, signal.SIG_IGN],
+                         ids=["foreground", "sigint-ignored"])
+def test_spawned_workers_ignore_ctrl_c(parent):
+    previous = signal.signal(signal.SIGINT, parent)
     try:
-        assert pool.map(_sigint_handler, range(2)) == [True, True]
+        pool = spawn_pool(2)
+        try:
+            assert pool.map(_sigint_handler, range(2)) == [True, True]
+        finally:
+            pool.terminate()
+            pool.join()
+        assert signal.getsignal(signal.SIGINT) is parent  # the parent keeps its own handler
     finally:
-        pool.terminate()
-        pool.join()
-    assert signal.getsignal(signal.SIGINT) != signal.SIG_IGN  # the parent still gets it
+        signal.signal(signal.SIGINT, previous)
 
 
 def _bad_input(_):
