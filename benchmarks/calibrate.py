@@ -9,16 +9,17 @@ mit-csail is the control: 361 beams over exactly 180°, so 0.5° is right by con
 ground-truth relations prefer the stored 180°/(n−1) over 180°/n (benchmarks/beam_spacing.py). No ground
 truth is used by the calibration itself.
 
-    .venv/bin/python benchmarks/calibrate.py [--logs aces,fr079,mit-csail] [--workers 2] [--quick]
+    .venv/bin/python benchmarks/calibrate.py [--logs aces,fr079,mit-csail] [--workers 2] [--quick] [--json PATH]
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import REPO, Timer, shared_data  # noqa: E402
+from common import REPO, Timer, shared_data, write_json  # noqa: E402
 
 KNOWN = {"mit-csail": 0.5}
 
@@ -28,6 +29,7 @@ def main() -> int:
     ap.add_argument("--logs", default="aces,fr079,mit-csail")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--quick", action="store_true", help="mit-csail only, on a ±1 %% grid")
+    ap.add_argument("--json", metavar="PATH", help="also write every log's drift curve and estimate to PATH")
     args = ap.parse_args()
     if args.quick:
         args.logs = "mit-csail"
@@ -52,6 +54,13 @@ def main() -> int:
         print(f"| {name} | {cal.configured_deg:.5f} | {cal.estimate_deg:.5f}"
               f"{' (edge)' if cal.at_edge else ''} | {'' if known is None else f'{known:.5f}'} | "
               f"{stored:.3f} / {lowest:.3f} | {cal.drift_ratio:.2f}× | {len(cal.minima_deg)} | {sec:.0f} |")
+    if args.json:
+        write_json(args.json, "calibrate", {"logs": [
+            dict(log=name, configured_deg=cal.configured_deg, estimate_deg=cal.estimate_deg, at_edge=cal.at_edge,
+                 known_deg=KNOWN.get(name), drift_ratio=cal.drift_ratio, minima_deg=list(cal.minima_deg),
+                 wall_s=sec, span_s=cal.span_s,
+                 curve=[dataclasses.asdict(p) for p in cal.points])
+            for name, cal, sec in rows]})
     return 0
 
 

@@ -8,6 +8,7 @@ ATE(L2) / ATE(robust) measured in the same run.
 
     .venv/bin/python benchmarks/demo.py            # seeds 1-5, the whole 223 s route
     .venv/bin/python benchmarks/demo.py --quick    # seeds 1-2, the first 60 s
+    .venv/bin/python benchmarks/demo.py --ablation --json benchmarks/results/demo.json
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import REPO, median  # noqa: E402
+from common import REPO, median, write_json  # noqa: E402
 
 sys.path.insert(0, str(REPO))
 
@@ -73,6 +74,7 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5, quick 2)")
     ap.add_argument("--ablation", action="store_true",
                     help="also run each change of the baseline alone (matcher L2, back-end kernel none, no edge policy)")
+    ap.add_argument("--json", metavar="PATH", help="also write the rows and medians to PATH")
     args = ap.parse_args()
     n = args.seeds or (2 if args.quick else 5)
     duration = 60.0 if args.quick else None
@@ -94,6 +96,9 @@ def main() -> int:
           f"simulator {med['sim_scans_per_s']:.0f} scans/s")
     if args.ablation:
         print("median ATE rmse with one change alone: " + ", ".join(f"{k[4:]} {med[k]:.4f} m" for k in ABLATION))
+    if args.json:
+        write_json(args.json, "demo", {"duration_s": duration, "rows": rows, "median": med,
+                                       "min_ratio": min(r["ratio"] for r in rows)})
     return 0
 
 

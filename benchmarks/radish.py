@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/radish.py            # all three logs, every variant (long: minutes)
     .venv/bin/python benchmarks/radish.py --quick    # mit-csail only: full pipeline and odometry-only
+    .venv/bin/python benchmarks/radish.py --json benchmarks/results/radish.json   # also write the rows
 
 For each log: raw odometry (baseline, same run), the full pipeline (configs/LOG.yaml: the defaults plus the
 log's sensor facts), odometry-only mode (loop closures off), kernels none / Huber / Tukey, the edge policy
@@ -23,7 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
-from common import REPO, shared_data  # noqa: E402
+from common import REPO, shared_data, write_json  # noqa: E402
 
 PUBLISHED = {  # log: (raw odometry m, deg), Kümmerle scan matching m, Cartographer (m, deg)
     "aces": ((0.549, 2.2), 0.173, (0.0375, 0.373)),
@@ -65,6 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--beam-spacing", action="store_true",
                     help="also run the full pipeline with the beam spacing the log stores, on logs whose "
                          "per-log config (configs/LOG.yaml) overrides it")
+    ap.add_argument("--json", metavar="PATH", help="also write every row (and the published figures) to PATH")
     args = ap.parse_args(argv)
     from rsm_graph.io.relations import read_relations
     from rsm_graph.metrics import relation_error
@@ -76,6 +78,7 @@ def main(argv=None) -> int:
     header = (f"{'log':10s} {'variant':20s} {'trans m':>16s} {'rot deg':>14s} {'loops':>5s} {'wall s':>7s} "
               f"{'cpu s':>7s} {'x real':>6s}  vs bar")
     print(header)
+    rows = []
     for name in logs:
         log = data / name / f"{name}.orig.bag"
         rel = read_relations(data / name / f"{name}.relations")
@@ -86,6 +89,8 @@ def main(argv=None) -> int:
         (po, kum, carto) = PUBLISHED[name]
         print(f"{name:10s} {'raw odometry':20s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
               f"{e.rot_std_deg:5.3f} {'':>5s} {'':>7s} {'':>7s} {'':>6s}  published {po[0]} m / {po[1]}°")
+        rows.append(dict(log=name, variant="raw odometry", trans_mean_m=e.trans_mean, trans_std_m=e.trans_std,
+                         rot_mean_deg=e.rot_mean_deg, rot_std_deg=e.rot_std_deg, relations_missing=e.n_missing))
         todo = [(v, VARIANTS[v]) for v in variants]
         if args.beam_spacing and base.sensor.beam_spacing_deg is not None:
             todo.append(("full, stored beams", {"sensor": {"beam_spacing_deg": None}}))
@@ -107,6 +112,16 @@ def main(argv=None) -> int:
             print(f"{name:10s} {label:20s} {e.trans_mean:7.4f} ± {e.trans_std:6.4f} {e.rot_mean_deg:6.3f} ± "
                   f"{e.rot_std_deg:5.3f} {res.report['loop_closures']['kept']:5d} {wall:7.1f} {cpu:7.1f} {dur / cpu:6.1f}  {vs}"
                   f"{'' if e.n_missing == 0 else f'  ({e.n_missing} relations missing)'}", flush=True)
+            rows.append(dict(log=name, variant=label, trans_mean_m=e.trans_mean, trans_std_m=e.trans_std,
+                             rot_mean_deg=e.rot_mean_deg, rot_std_deg=e.rot_std_deg,
+                             relations_missing=e.n_missing, loop_closures=res.report["loop_closures"]["kept"],
+                             wall_s=wall, cpu_s=cpu, duration_s=dur, torn=len(torn),
+                             torn_max_m=max((t["translation_m"] for t in torn), default=0.0)))
+    if args.json:
+        published = {k: {"raw_odometry_m": po[0], "raw_odometry_deg": po[1], "kummerle_scan_matching_m": kum,
+                         "cartographer_m": carto[0], "cartographer_deg": carto[1]}
+                     for k, (po, kum, carto) in PUBLISHED.items()}
+        write_json(args.json, "radish", {"rows": rows, "published": published})
     return 0
 
 

@@ -5,7 +5,7 @@ Baselines: (1) rosbags alone, deserializing every /scan and /odom message (what 
 rsm_graph; it does not even interpolate odometry), (2) rosbags reading the raw bytes only (decompression
 and indexing, no decoding: a floor no reader can beat). Also: the largest CARMEN log.
 
-    .venv/bin/python benchmarks/reading.py [--quick]
+    .venv/bin/python benchmarks/reading.py [--quick] [--json benchmarks/results/reading.json]
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import Timer, median, shared_data  # noqa: E402
+from common import Timer, median, shared_data, write_json  # noqa: E402
 
 
 def rsm_read(path):
@@ -60,6 +60,7 @@ def bench_interleaved(fns, path, repeats):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one repetition instead of five")
+    ap.add_argument("--json", metavar="PATH", help="also write the timings to PATH")
     args = ap.parse_args()
     repeats = 1 if args.quick else 5
     data = shared_data()
@@ -75,8 +76,15 @@ def main() -> int:
     print(f"  rosbags raw bytes only (floor)              {n / t_raw:8.0f} scans/s  ({t_raw:.3f} s)")
     print(f"  read_scans time / rosbags-deserialize time: {t_rsm / t_des:.2f}  "
           f"(< 1: read_scans is faster); / raw floor: {t_rsm / t_raw:.2f}")
+    n_bag = n
     n, (t_log,) = bench_interleaved([rsm_read], log, repeats)
     print(f"largest CARMEN log: {log.name}: {n / t_log:.0f} scans/s ({n} scans, {t_log:.3f} s)")
+    if args.json:
+        write_json(args.json, "reading", {
+            "repeats": repeats,
+            "bag": {"name": bag.name, "mb": bag.stat().st_size / 1e6, "scans": n_bag, "read_scans_s": t_rsm,
+                    "rosbags_deserialize_s": t_des, "rosbags_raw_s": t_raw},
+            "carmen": {"name": log.name, "scans": n, "read_scans_s": t_log}})
     return 0
 
 

@@ -1,52 +1,44 @@
-"""The README is the first thing users read: its commands must exist and parse, its config reference must
-be exactly the code's, and its Python example must run.
-
-The config reference between the ``config-reference`` markers is generated from
-``rsm_graph.config.describe(PipelineConfig)``; after changing a config field run
-``.venv/bin/python tests/test_readme.py`` to rewrite it.
+"""The README is the first thing users read, and docs/ what they read next: every command shown in them
+must exist and parse, every config key and file they name must exist, their YAML examples must be valid
+configs, and the README's Python example must run. The generated references and benchmark tables are
+checked in tests/test_docs.py.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 import shlex
-import sys
 from pathlib import Path
 
 import pytest
 
+from test_docs import SIM_END, SIM_START, START, END, PipelineConfig, between
+
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
-START, END = "<!-- config-reference:start -->", "<!-- config-reference:end -->"
-SIM_START, SIM_END = "<!-- sim-reference:start -->", "<!-- sim-reference:end -->"
-
-
-def _default_text(value) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (tuple, list)):
-        return "[" + ", ".join(_default_text(v) for v in value) + "]"
-    return str(value)
-
-
-def config_reference(cls=None) -> str:
-    from rsm_graph.config import describe
-    from rsm_graph.pipeline import PipelineConfig
-
-    lines = ["| key | type | default | meaning |", "|---|---|---|---|"]
-    for key, tp, default, help_text in describe(cls or PipelineConfig):
-        cell = help_text.replace("|", "\\|")
-        lines.append(f"| `{key}` | {tp.replace('|', 'or')} | `{_default_text(default)}` | {cell} |")
-    return "\n".join(lines)
+DOCS = sorted((REPO / "docs").glob("*.md"))
+README_LIMIT = 15_000  # bytes: a user's guide; the references live in docs/
 
 
 def _readme() -> str:
     return README.read_text(encoding="utf-8")
 
 
+def _pages() -> dict[str, str]:
+    """README.md and every docs/*.md, by path relative to the repository."""
+    return {str(p.relative_to(REPO)): p.read_text(encoding="utf-8") for p in [README, *DOCS]}
+
+
+def _without_generated(text: str) -> str:
+    for start, end in ((START, END), (SIM_START, SIM_END)):
+        if start in text:
+            text = text.replace(between(text, start, end), "")
+    return text
+
+
 def _shell_commands(text: str) -> list[str]:
-    """Commands in the README's sh/bash/console code blocks (continuation lines joined, comments dropped)."""
+    """Commands in sh/bash/console code blocks (continuation lines joined, comments dropped)."""
     cmds = []
     for block in re.findall(r"```(?:sh|bash|console)\n(.*?)```", text, flags=re.S):
         joined = re.sub(r"\\\n\s*", " ", block)
@@ -59,63 +51,66 @@ def _shell_commands(text: str) -> list[str]:
     return cmds
 
 
-def _sim_reference() -> str:
-    from rsm_graph.sim.simulate import SimConfig
-
-    return config_reference(SimConfig)
-
-
-def _between(text: str, start: str, end: str) -> str:
-    assert start in text and end in text, f"README lacks the {start} / {end} markers"
-    return text.split(start, 1)[1].split(end, 1)[0].strip()
+def _inline_commands(text: str) -> list[str]:
+    """Commands quoted inline (`rsm-graph ...`, `.venv/bin/python benchmarks/...`), e.g. in result tables."""
+    return [c for c in re.findall(r"`((?:rsm-graph|\.venv/bin/python) [^`]+)`", text)]
 
 
-def test_config_reference_is_generated_from_the_code():
-    stale = "is stale: run .venv/bin/python tests/test_readme.py"
-    assert _between(_readme(), START, END) == config_reference(), "README config reference " + stale
-    assert _between(_readme(), SIM_START, SIM_END) == _sim_reference(), "README simulator reference " + stale
+def test_readme_is_a_users_guide_of_bounded_size():
+    size = len(_readme().encode("utf-8"))
+    assert size <= README_LIMIT, f"README.md is {size} bytes; move reference material to docs/"
 
 
-def test_every_config_key_named_in_the_readme_exists():
+def test_readme_links_every_docs_page():
+    links = set(re.findall(r"\]\((docs/[\w.-]+\.md)\)", _readme()))
+    for page in DOCS:
+        assert f"docs/{page.name}" in links, f"README does not link docs/{page.name}"
+    for link in links:
+        assert (REPO / link).exists(), f"README links a missing page: {link}"
+
+
+def test_every_config_key_named_in_the_docs_exists():
     from rsm_graph.config import describe
-    from rsm_graph.pipeline import PipelineConfig
 
     keys = {k for k, *_ in describe(PipelineConfig)}
     sections = {k.split(".")[0] for k in keys}
-    outside = _readme().replace(_between(_readme(), START, END), "").replace(_between(_readme(), SIM_START, SIM_END), "")
-    # dotted keys written as `section.key` in prose, and keys of YAML examples under a known section
-    named = {k for k in re.findall(r"`((?:%s)\.[a-z_.]+)`" % "|".join(sorted(sections)), outside)
-             if not re.search(r"\.(tum|g2o|yaml|json|png|pgm|py|csv)$", k)}  # file names, not keys
-    for block in re.findall(r"```yaml\n(.*?)```", outside, flags=re.S):
-        if block.startswith("# simulator"):
-            continue  # checked against SimConfig below
-        section = None
-        for line in block.splitlines():
-            m = re.match(r"^([a-z_]+):", line)
-            if m:
-                section = m.group(1)
-                assert section in sections, f"README YAML example uses unknown section {section!r}"
-                continue
-            m = re.match(r"^\s+([a-z_]+):", line)
-            if m and section:
-                named.add(f"{section}.{m.group(1)}")
-    assert named, "the README names no config keys"
+    named = set()
+    for where, text in _pages().items():
+        outside = _without_generated(text)
+        # dotted keys written as `section.key` in prose, and keys of YAML examples under a known section
+        named |= {k for k in re.findall(r"`((?:%s)\.[a-z_.]+)`" % "|".join(sorted(sections)), outside)
+                  if not re.search(r"\.(tum|g2o|yaml|json|png|pgm|py|csv|md)$", k)}  # file names, not keys
+        for block in re.findall(r"```yaml\n(.*?)```", outside, flags=re.S):
+            if block.startswith("# simulator"):
+                continue  # checked against SimConfig below
+            section = None
+            for line in block.splitlines():
+                m = re.match(r"^([a-z_]+):", line)
+                if m:
+                    section = m.group(1)
+                    assert section in sections, f"{where}: YAML example uses unknown section {section!r}"
+                    continue
+                m = re.match(r"^\s+([a-z_]+):", line)
+                if m and section:
+                    named.add(f"{section}.{m.group(1)}")
+    assert named, "the documentation names no config keys"
     unknown = sorted(k for k in named if k not in keys and not any(x.startswith(k + ".") for x in keys))
-    assert not unknown, f"README names config keys that do not exist: {unknown}"
+    assert not unknown, f"the documentation names config keys that do not exist: {unknown}"
 
 
-def test_readme_yaml_examples_are_valid_configs():
+def test_yaml_examples_are_valid_configs():
     import yaml
 
     from rsm_graph.config import from_dict
-    from rsm_graph.pipeline import PipelineConfig
     from rsm_graph.sim.simulate import SimConfig
 
-    blocks = re.findall(r"```yaml\n(.*?)```", _readme(), flags=re.S)
-    assert len(blocks) >= 2
-    for block in blocks:
-        cls = SimConfig if block.startswith("# simulator") else PipelineConfig
-        from_dict(cls, yaml.safe_load(block))  # raises ConfigError on an unknown key or a bad value
+    kinds = set()
+    for where, text in _pages().items():
+        for block in re.findall(r"```yaml\n(.*?)```", text, flags=re.S):
+            cls = SimConfig if block.startswith("# simulator") else PipelineConfig
+            kinds.add(cls.__name__)
+            from_dict(cls, yaml.safe_load(block))  # raises ConfigError on an unknown key or a bad value
+    assert kinds == {"SimConfig", "PipelineConfig"}
 
 
 def test_quickstart_is_exactly_make_demo_and_make_test():
@@ -124,28 +119,76 @@ def test_quickstart_is_exactly_make_demo_and_make_test():
     assert cmds[:2] == ["make demo", "make test"]
 
 
-def test_every_readme_command_exists_and_parses():
+def _check_command(cmd: str, where: str, parser, makefile: str) -> None:
+    argv = shlex.split(cmd)
+    if argv[0] == "make":
+        for target in argv[1:]:
+            assert re.search(rf"^{re.escape(target)}:", makefile, flags=re.M), f"{where}: no make target {target}"
+    elif argv[0] == "rsm-graph":
+        try:
+            parser.parse_args(argv[1:])
+        except SystemExit as exc:
+            pytest.fail(f"{where}: command does not parse: {cmd} (exit {exc.code})")
+    elif argv[0] in (".venv/bin/python", "python"):
+        if argv[1:3] == ["-m", "pytest"]:
+            for arg in argv[3:]:
+                if arg.startswith("tests/"):
+                    assert (REPO / arg).exists(), f"{where}: runs a missing test file: {cmd}"
+            return
+        script = next((a for a in argv[1:] if a.endswith(".py")), None)
+        assert script, f"{where}: a python command without a script: {cmd}"
+        assert (REPO / script).exists(), f"{where}: runs a missing script: {cmd}"
+        _check_script_options(REPO / script, argv[argv.index(script) + 1:], where, cmd)
+
+
+def _check_script_options(script: Path, args: list[str], where: str, cmd: str) -> None:
+    """Options given to a benchmark script must be among those its source declares."""
+    if script.parent.name != "benchmarks":
+        return
+    declared = set(re.findall(r"add_argument\(\s*\"(--[a-z-]+)\"", script.read_text(encoding="utf-8")))
+    for a in args:
+        if a.startswith("--") and a.split("=")[0] not in declared | {"--help"}:
+            pytest.fail(f"{where}: {script.name} has no option {a}: {cmd}")
+
+
+def _options_of(parser, command: str) -> set[str] | None:
+    """The options ``rsm-graph COMMAND --help`` lists, or None if there is no such command."""
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+            parser.parse_args([command, "--help"])
+    except SystemExit as exc:
+        if exc.code != 0:
+            return None
+    return set(re.findall(r"(--[a-z][a-z0-9-]*)", out.getvalue()))
+
+
+def test_every_documented_command_exists_and_parses():
     from rsm_graph.cli import build_parser
 
     makefile = (REPO / "Makefile").read_text()
-    cmds = _shell_commands(_readme())
-    rsm = [c for c in cmds if c.startswith("rsm-graph")]
-    assert len(rsm) >= 10
     parser = build_parser()
-    for cmd in cmds:
-        argv = shlex.split(cmd)
-        if argv[0] == "make":
-            for target in argv[1:]:
-                assert re.search(rf"^{re.escape(target)}:", makefile, flags=re.M), f"no make target {target}"
-        elif argv[0] == "rsm-graph":
-            try:
-                parser.parse_args(argv[1:])
-            except SystemExit as exc:
-                pytest.fail(f"README command does not parse: {cmd} (exit {exc.code})")
-        elif argv[0] in (".venv/bin/python", "python"):
-            script = next((a for a in argv[1:] if a.endswith(".py")), None)
-            if script:
-                assert (REPO / script).exists(), f"README runs a missing script: {cmd}"
+    total = 0
+    for where, text in _pages().items():
+        cmds = _shell_commands(text)
+        total += sum(c.startswith("rsm-graph") for c in cmds)
+        for cmd in cmds:  # complete commands: they must parse as written
+            _check_command(cmd, where, parser, makefile)
+        for cmd in _inline_commands(text):  # quoted in prose, often a synopsis: names and options must exist
+            argv = cmd.split()
+            if argv[0] == ".venv/bin/python":
+                _check_command(cmd, where, parser, makefile)
+                continue
+            options = _options_of(parser, argv[1])
+            assert options is not None, f"{where}: no command {argv[1]!r}: `{cmd}`"
+            for opt in re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", cmd):
+                assert opt in options, f"{where}: rsm-graph {argv[1]} has no option {opt}: `{cmd}`"
+    assert total >= 10
+
+
+def test_the_option_check_catches_a_wrong_option():
+    with pytest.raises(pytest.fail.Exception, match="no option --nosuch"):
+        _check_script_options(REPO / "benchmarks" / "radish.py", ["--nosuch"], "test", "radish.py --nosuch")
 
 
 def test_readme_states_the_demo_log_command_the_tests_check():
@@ -161,9 +204,10 @@ def test_readme_states_the_demo_log_command_the_tests_check():
     assert {k: v for k, v in documented.items() if k != "_main"} == {k: v for k, v in tested.items() if k != "_main"}
 
 
-def test_readme_files_exist():
-    for path in re.findall(r"`((?:data|configs|benchmarks|rsm_graph|tests)/[\w./-]+)`", _readme()):
-        assert (REPO / path).exists(), f"README mentions a missing file: {path}"
+def test_files_named_in_the_docs_exist():
+    for where, text in _pages().items():
+        for path in re.findall(r"`((?:data|configs|benchmarks|rsm_graph|tests|docs)/[\w./-]+)`", text):
+            assert (REPO / path.rstrip("/")).exists(), f"{where} mentions a missing file: {path}"
 
 
 def test_python_api_example_runs(capsys, monkeypatch):
@@ -173,17 +217,3 @@ def test_python_api_example_runs(capsys, monkeypatch):
     assert len(code.strip().splitlines()) <= 12
     exec(compile(code, "README.md", "exec"), {"__name__": "readme_example"})
     assert capsys.readouterr().out.strip(), "the example prints nothing"
-
-
-def _replace(text: str, start: str, end: str, body: str) -> str:
-    head, rest = text.split(start, 1)
-    _, tail = rest.split(end, 1)
-    return f"{head}{start}\n{body}\n{end}{tail}"
-
-
-if __name__ == "__main__":
-    from rsm_graph.atomic import write_text
-
-    text = _replace(_readme(), START, END, config_reference())
-    write_text(README, _replace(text, SIM_START, SIM_END, _sim_reference()))
-    print(f"rewrote the config references in {README}", file=sys.stderr)

@@ -1,0 +1,341 @@
+"""Rewrite the benchmark tables of README.md and docs/benchmarks.md from the benchmarks' JSON results.
+
+Every benchmark that takes ``--json PATH`` writes its measured rows, the command line that produced them
+and the commit it ran on; the committed files live in ``benchmarks/results/NAME.json``. The tables in the
+documentation sit between ``<!-- bench:SECTION:start -->`` and ``<!-- bench:SECTION:end -->`` markers and
+are rendered from those files only, so no figure in them is typed by hand. A section whose results file
+is absent is an error (remove the section or produce the file), and so is a results file without its
+section.
+
+    .venv/bin/python benchmarks/make_docs.py            # rewrite the tables
+    .venv/bin/python benchmarks/make_docs.py --check    # exit 1 if a table differs from the JSON
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "benchmarks" / "results"
+TARGETS = (REPO / "README.md", REPO / "docs" / "benchmarks.md")
+MARKER = re.compile(r"<!-- bench:([a-z_]+):start -->\n(.*?)<!-- bench:\1:end -->", re.S)
+
+
+class DocsError(Exception):
+    """A results file or a marker the generator cannot use; the message names it."""
+
+
+# ---------------------------------------------------------------------------------------------- loading
+
+def load_results(folder: Path = RESULTS) -> dict[str, dict]:
+    """{benchmark name: {"command", "commit", "results"}} for every ``*.json`` in ``folder``.
+
+    A file written by ``common.write_json`` carries its command and commit; a bare results dict (as
+    benchmarks/kernels.py writes) is taken as the results, with the command unknown."""
+    out = {}
+    for path in sorted(folder.glob("*.json")):
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise DocsError(f"{path}: not a readable JSON file ({exc})") from None
+        if isinstance(doc, dict) and "results" in doc and "benchmark" in doc:
+            out[path.stem] = {"command": doc.get("command"), "commit": doc.get("commit"), "results": doc["results"]}
+        else:
+            out[path.stem] = {"command": None, "commit": None, "results": doc}
+    return out
+
+
+# ------------------------------------------------------------------------------------------- formatting
+
+def _f(x, digits: int) -> str:
+    return "–" if x is None else f"{x:.{digits}f}"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _provenance(entry: dict, name: str) -> str:
+    if entry["command"]:
+        cmd = f"`{entry['command']}`"
+    else:
+        cmd = f"written by `.venv/bin/python benchmarks/{name}.py` (the file records no command line)"
+    commit = f", commit `{entry['commit']}`" if entry.get("commit") else ""
+    return f"Source: `benchmarks/results/{name}.json`{commit}; command: {cmd}."
+
+
+def _command(entry: dict, name: str) -> str:
+    return f"`{entry['command']}`" if entry["command"] else f"`.venv/bin/python benchmarks/{name}.py`"
+
+
+def _median(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else None
+
+
+# ------------------------------------------------------------------------------------ per-benchmark tables
+
+def demo_table(entry: dict) -> str:
+    r = entry["results"]
+    ablation = [k for k in ("ate_matcher_l2", "ate_backend_none", "ate_policy_off") if k in r["rows"][0]]
+    header = ["seed", "scans", "ATE robust (m)", "ATE plain (m)", "plain / robust", "relations robust (mm)",
+              "relations plain (mm)", "dynamic precision", "recall", "simulator (scans/s)", "pipeline (s)"]
+    names = {"ate_matcher_l2": "ATE, matcher L2 alone (m)", "ate_backend_none": "ATE, back-end kernel none (m)",
+             "ate_policy_off": "ATE, edge policy off (m)"}
+    header += [names[k] for k in ablation]
+
+    def cells(label, row):
+        return [label, str(round(row["scans"])), _f(row["ate_robust"], 4), _f(row["ate_l2"], 4),
+                _f(row["ratio"], 1) + "×", _f(1000 * row["rel_robust"], 1), _f(1000 * row["rel_l2"], 1),
+                _f(row["precision"], 2), _f(row["recall"], 2), _f(row["sim_scans_per_s"], 0),
+                _f(row["pipeline_s"], 1)] + [_f(row[k], 4) for k in ablation]
+
+    rows = [cells(str(row["seed"]), row) for row in r["rows"]]
+    rows.append([f"**{c}**" for c in cells("median", r["median"])])
+    span = "the whole route" if r.get("duration_s") is None else f"the first {r['duration_s']:g} s"
+    return (f"Simulated warehouse, {span}, seeds 1–{len(r['rows'])}; robust default against the plain "
+            f"pipeline (L2 everywhere, no edge policy), both scored against the simulator's ground truth. "
+            f"Lowest ratio plain / robust: {r['min_ratio']:.1f}×.\n\n" + _table(header, rows))
+
+
+def _radish_against(row: dict, pub: dict) -> str:
+    if row["variant"] == "raw odometry":
+        return f"published raw odometry {pub['raw_odometry_m']} m / {pub['raw_odometry_deg']}°"
+    if row["variant"].startswith("odom"):
+        return f"{row['trans_mean_m'] / pub['kummerle_scan_matching_m']:.2f}× Kümmerle scan matching"
+    return (f"{row['trans_mean_m'] / pub['cartographer_m']:.2f}× / {row['rot_mean_deg'] / pub['cartographer_deg']:.2f}×"
+            " Cartographer")
+
+
+def radish_table(entry: dict) -> str:
+    r = entry["results"]
+    header = ["log", "variant", "translation (m)", "rotation (°)", "loop closures", "CPU (s)", "× real time",
+              "torn intervals", "against"]
+    rows = []
+    for row in r["rows"]:
+        pub = r["published"][row["log"]]
+        timed = "cpu_s" in row
+        torn = "" if not timed else (f"{row['torn']} (max {row['torn_max_m']:.2f} m)" if row["torn"] else "0")
+        rows.append([row["log"], row["variant"],
+                     f"{row['trans_mean_m']:.4f} ± {row['trans_std_m']:.4f}",
+                     f"{row['rot_mean_deg']:.3f} ± {row['rot_std_deg']:.3f}",
+                     str(row["loop_closures"]) if timed else "",
+                     _f(row["cpu_s"], 1) if timed else "",
+                     _f(row["duration_s"] / row["cpu_s"], 0) if timed else "",
+                     torn, _radish_against(row, pub)])
+    pub = _table(["log", "Kümmerle et al. 2009, scan matching (m)", "Hess et al. 2016, Cartographer (m / °)"],
+                 [[k, str(p["kummerle_scan_matching_m"]), f"{p['cartographer_m']} / {p['cartographer_deg']}"]
+                  for k, p in r["published"].items()])
+    return (_table(header, rows) + "\n\nPublished figures the last column compares with:\n\n" + pub)
+
+
+def open_loop_table(entry: dict) -> str:
+    r = entry["results"]
+    s, lg = r["short_keyframes"], r["long_keyframes"]
+    rows = [[row["log"], _f(row["ate_short_m"], 3), _f(row["ate_long_m"], 3),
+             _f(row["ate_long_m"] / row["ate_short_m"], 2), _f(row["rpe_short_m"], 4), _f(row["rpe_long_m"], 4),
+             _f(row["rpe_long_m"] / row["rpe_short_m"], 2)] for row in r["rows"]]
+    ate = [row["ate_long_m"] / row["ate_short_m"] for row in r["rows"]]
+    rpe = [row["rpe_long_m"] / row["rpe_short_m"] for row in r["rows"]]
+    rows.append(["**median ratio**", "", "", f"**{_median(ate):.2f}**", "", "", f"**{_median(rpe):.2f}**"])
+    return (f"Loop closures off; the local map is the last {s} keyframes (baseline) or {lg} (the default for "
+            f"odometry-only runs). The long map is better on {sum(x < 1 for x in ate)} of {len(ate)} logs by "
+            f"ATE and {sum(x < 1 for x in rpe)} by RPE over {r['rpe_span_scans']} scans.\n\n"
+            + _table(["log", f"ATE, {s} keyframes (m)", f"ATE, {lg} (m)", "ratio", f"RPE, {s} keyframes (m)",
+                      f"RPE, {lg} (m)", "ratio"], rows))
+
+
+def kernels_table(entry: dict) -> str:
+    r = entry["results"]
+    parts = []
+    if "m3500" in r:
+        m = r["m3500"]
+        free = m["outlier_free"]
+        rows = [[row["kernel"], _f(row["ate_m"], 4), _f(row["ratio_to_free"], 3), _f(row["seconds"], 2),
+                 _f(row["cpu_seconds"], 2), str(row.get("repeats", 1)),
+                 _f(row.get("precision"), 3), _f(row.get("recall"), 3)] for row in m["kernels"]]
+        parts.append(
+            f"M3500 (Vertigo manhattan-olson) with {m['outliers']} injected loop closures (1000 random + 20 "
+            f"groups of 10 local, seed 0), against its ground truth. Outlier-free L2: ATE "
+            f"{free['ate_m']:.4f} m, {free['cpu_seconds']:.2f} s CPU. Times are medians over the repeats, on "
+            f"one core; precision / recall are of the loop closures kept.\n\n"
+            + _table(["method", "ATE (m)", "× outlier-free", "wall (s)", "CPU (s)", "repeats",
+                      "precision", "recall"], rows))
+    for name, c in r.get("curves", {}).items():
+        rows = [[k] + [_f(v, 3) for v in ys] for k, ys in c["ate"].items()]
+        parts.append(f"{name}: ATE (m) against {c['ground_truth']} by number of random outliers "
+                     f"(outlier-free {c['outlier_free_ate']:.3f} m).\n\n"
+                     + _table(["kernel"] + [str(n) for n in c["levels"]], rows))
+    return "\n\n".join(parts)
+
+
+def reading_table(entry: dict) -> str:
+    r = entry["results"]
+    b, c = r["bag"], r["carmen"]
+    n = b["scans"]
+    rows = [[f"`read_scans` on {b['name']} (scans + odometry interpolated)", f"{n / b['read_scans_s']:.0f}", "1.00"],
+            ["`rosbags`, deserialising /scan + /odom (baseline)", f"{n / b['rosbags_deserialize_s']:.0f}",
+             f"{b['read_scans_s'] / b['rosbags_deserialize_s']:.2f}"],
+            ["`rosbags`, raw bytes only (floor)", f"{n / b['rosbags_raw_s']:.0f}",
+             f"{b['read_scans_s'] / b['rosbags_raw_s']:.2f}"],
+            [f"`read_scans` on {c['name']} (CARMEN)", f"{c['scans'] / c['read_scans_s']:.0f}", ""]]
+    return (f"Largest bag {b['name']} ({b['mb']:.1f} MB, {n} scans), largest CARMEN log {c['name']} "
+            f"({c['scans']} scans); median of {r['repeats']} interleaved run(s). The last column is "
+            f"`read_scans`' time over the row's time (< 1: `read_scans` is faster).\n\n"
+            + _table(["reader", "scans/s", "read_scans time / this"], rows))
+
+
+def calibrate_table(entry: dict) -> str:
+    r = entry["results"]
+    rows = []
+    for row in r["logs"]:
+        stored = next((p["drift_m"] for p in row["curve"] if abs(p["scale"] - 1.0) < 1e-9), None)
+        lowest = min(p["drift_m"] for p in row["curve"])
+        rows.append([row["log"], f"{row['configured_deg']:.5f}",
+                     f"{row['estimate_deg']:.5f}" + (" (edge of the grid)" if row["at_edge"] else ""),
+                     "" if row["known_deg"] is None else f"{row['known_deg']:.5f}",
+                     f"{_f(stored, 3)} / {lowest:.3f}", f"{row['drift_ratio']:.2f}×",
+                     ", ".join(f"{d:.5f}" for d in row["minima_deg"]), f"{row['span_s']:.0f}", f"{row['wall_s']:.0f}"])
+    return ("Beam spacing in degrees; drift is the odometry-only run's mean translation error over windows of "
+            "the given span against the loop-closed reference run (no ground truth).\n\n"
+            + _table(["log", "stored", "estimate", "known", "drift stored / lowest (m)", "ratio",
+                      "local minima", "window (s)", "wall (s)"], rows))
+
+
+TABLES = {"demo": demo_table, "radish": radish_table, "open_loop": open_loop_table, "kernels": kernels_table,
+          "reading": reading_table, "calibrate": calibrate_table}
+
+
+def section(name: str, entry: dict) -> str:
+    return f"{_provenance(entry, name)}\n\n{TABLES[name](entry)}"
+
+
+# ------------------------------------------------------------------------------------------ README lines
+
+def headline(results: dict[str, dict]) -> str:
+    """The README's short results table: one line per headline figure, each with its command."""
+    rows = []
+    if "demo" in results:
+        e = results["demo"]
+        m, n = e["results"]["median"], len(e["results"]["rows"])
+        rows.append([f"simulated warehouse, seeds 1–{n}: median ATE, robust default vs plain pipeline",
+                     f"{m['ate_robust']:.4f} m vs {m['ate_l2']:.4f} m (median ratio {m['ratio']:.0f}×, lowest "
+                     f"{e['results']['min_ratio']:.0f}×); dynamic points precision {m['precision']:.2f}, recall "
+                     f"{m['recall']:.2f}", _command(e, "demo")])
+    if "radish" in results:
+        e = results["radish"]
+        r = e["results"]
+        for variant, bar_key, label in (("full", "cartographer_m", "Cartographer"),
+                                        ("odometry-only", "kummerle_scan_matching_m", "Kümmerle scan matching")):
+            got = [row for row in r["rows"] if row["variant"] == variant]
+            if got:
+                what = ("Freiburg bags, full pipeline: relation error" if variant == "full" else
+                        "Freiburg bags, loop closures off: relation error")
+                rows.append([what, "; ".join(
+                    f"{row['log']} {row['trans_mean_m']:.4f} m ({label} {r['published'][row['log']][bar_key]})"
+                    for row in got), _command(e, "radish")])
+        got = [row for row in r["rows"] if row["variant"] == "full"]
+        if got:
+            rows.append(["Freiburg bags, full pipeline: log duration / CPU time (one core)", ", ".join(
+                f"{row['log']} {row['duration_s'] / row['cpu_s']:.0f}×" for row in got), _command(e, "radish")])
+    if "open_loop" in results:
+        e = results["open_loop"]
+        r = e["results"]
+        ate = [row["ate_long_m"] / row["ate_short_m"] for row in r["rows"]]
+        rows.append([f"odometry-only on {len(ate)} other buildings: ATE with the {r['long_keyframes']}-keyframe "
+                     f"vs the {r['short_keyframes']}-keyframe local map",
+                     f"better on {sum(x < 1 for x in ate)} of {len(ate)}; median ratio {_median(ate):.2f}",
+                     _command(e, "open_loop")])
+    if "kernels" in results and "m3500" in results["kernels"]["results"]:
+        e = results["kernels"]
+        m = e["results"]["m3500"]
+        by = {row["kernel"]: row for row in m["kernels"]}
+        shown = [k for k in ("screened", "dcs", "none") if k in by]
+        rows.append([f"M3500 with {m['outliers']} wrong loop closures: ATE (outlier-free L2 "
+                     f"{m['outlier_free']['ate_m']:.4f} m)",
+                     ", ".join(f"{k} {by[k]['ate_m']:.4f} m in {by[k]['cpu_seconds']:.1f} s" for k in shown),
+                     _command(e, "kernels")])
+    if "reading" in results:
+        e = results["reading"]
+        b = e["results"]["bag"]
+        rows.append([f"reading the largest bag ({b['name']})",
+                     f"{b['scans'] / b['read_scans_s']:.0f} scans/s; time / plain `rosbags` deserialising "
+                     f"{b['read_scans_s'] / b['rosbags_deserialize_s']:.2f}", _command(e, "reading")])
+    if "calibrate" in results:
+        e = results["calibrate"]
+        rows.append(["beam-spacing self-calibration (`rsm-graph calibrate`), estimate vs stored", "; ".join(
+            f"{row['log']} {row['estimate_deg']:.5f}° vs {row['configured_deg']:.5f}°"
+            + (f" (known {row['known_deg']:g}°)" if row["known_deg"] is not None else "")
+            for row in e["results"]["logs"]), _command(e, "calibrate")])
+    return _table(["what", "result", "command"], rows)
+
+
+# ------------------------------------------------------------------------------------------- rewriting
+
+def render(text: str, results: dict[str, dict], where: str = "document") -> str:
+    """``text`` with every ``bench:`` section replaced by its rendering from ``results``."""
+    def body(m: re.Match) -> str:
+        name = m.group(1)
+        if name == "headline":
+            content = headline(results)
+        elif name in TABLES:
+            if name not in results:
+                raise DocsError(f"{where}: section bench:{name} has no results file benchmarks/results/{name}.json")
+            content = section(name, results[name])
+        else:
+            raise DocsError(f"{where}: unknown section bench:{name} (known: headline, {', '.join(TABLES)})")
+        return f"<!-- bench:{name}:start -->\n{content}\n<!-- bench:{name}:end -->"
+
+    return MARKER.sub(body, text)
+
+
+def sections_in(text: str) -> list[str]:
+    return [m.group(1) for m in MARKER.finditer(text)]
+
+
+def check_coverage(results: dict[str, dict], texts: dict[str, str]) -> None:
+    """Every results file is shown somewhere, and only benchmarks the generator knows have files."""
+    shown = {name for t in texts.values() for name in sections_in(t)}
+    for name in results:
+        if name not in TABLES:
+            raise DocsError(f"benchmarks/results/{name}.json: no table for benchmark {name!r} in make_docs.py")
+        if name not in shown:
+            raise DocsError(f"benchmarks/results/{name}.json is not shown: add a bench:{name} section to docs")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="only compare; exit 1 if a table is stale")
+    args = ap.parse_args(argv)
+    try:
+        results = load_results()
+        texts = {str(p.relative_to(REPO)): p.read_text(encoding="utf-8") for p in TARGETS}
+        check_coverage(results, texts)
+        new = {where: render(t, results, where) for where, t in texts.items()}
+    except DocsError as exc:
+        print(f"make_docs: {exc}", file=sys.stderr)
+        return 2
+    stale = [w for w in texts if new[w] != texts[w]]
+    if args.check:
+        for w in stale:
+            print(f"make_docs: {w} is stale: run .venv/bin/python benchmarks/make_docs.py", file=sys.stderr)
+        return 1 if stale else 0
+    sys.path.insert(0, str(REPO))
+    from rsm_graph.atomic import write_text
+
+    for w in stale:
+        write_text(REPO / w, new[w])
+        print(f"rewrote {w}")
+    if not stale:
+        print("the tables are up to date")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
