@@ -34,8 +34,9 @@ class Timer:
         return False
 
 
-#: what a measurement depends on: a change elsewhere (docs, results files) does not make the tree "dirty"
-CODE_PATHS = ("rsm_graph", "benchmarks/*.py", "configs", "data", "pyproject.toml")
+#: what a measurement depends on: a change elsewhere (docs, results, the docs generator) leaves it "clean"
+CODE_PATHS = ("rsm_graph", "benchmarks/*.py", ":(exclude)benchmarks/make_docs.py", "configs", "data",
+              "pyproject.toml")
 
 
 def _commit() -> str | None:

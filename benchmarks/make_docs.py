@@ -127,7 +127,7 @@ def radish_table(entry: dict) -> str:
                      f"{row['rot_mean_deg']:.3f} ± {row['rot_std_deg']:.3f}",
                      str(row["loop_closures"]) if timed else "",
                      _f(row["cpu_s"], 1) if timed else "",
-                     _f(row["duration_s"] / row["cpu_s"], 0) if timed else "",
+                     _f(row["duration_s"] / row["cpu_s"], 0) + "×" if timed else "",
                      torn, _radish_against(row, pub)])
     pub = _table(["log", "Kümmerle et al. 2009, scan matching (m)", "Hess et al. 2016, Cartographer (m / °)"],
                  [[k, str(p["kummerle_scan_matching_m"]), f"{p['cartographer_m']} / {p['cartographer_deg']}"]
@@ -164,7 +164,8 @@ def kernels_table(entry: dict) -> str:
             f"M3500 (Vertigo manhattan-olson) with {m['outliers']} injected loop closures (1000 random + 20 "
             f"groups of 10 local, seed 0), against its ground truth. Outlier-free L2: ATE "
             f"{free['ate_m']:.4f} m, {free['cpu_seconds']:.2f} s CPU. Times are medians over the repeats, on "
-            f"one core; precision / recall are of the loop closures kept.\n\n"
+            f"one core. Precision: real loop closures among those the solution accepts as inliers; recall: "
+            f"accepted among the real ones.\n\n"
             + _table(["method", "ATE (m)", "× outlier-free", "wall (s)", "CPU (s)", "repeats",
                       "precision", "recall"], rows))
     for name, c in r.get("curves", {}).items():
