@@ -71,7 +71,10 @@ def _provenance(entry: dict, name: str) -> str:
 
 
 def _command(entry: dict, name: str) -> str:
-    return f"`{entry['command']}`" if entry["command"] else f"`.venv/bin/python benchmarks/{name}.py`"
+    """The recorded command without its ``--json PATH`` (the figures do not need the file)."""
+    if not entry["command"]:
+        return f"`.venv/bin/python benchmarks/{name}.py`"
+    return "`" + re.sub(r" --json(?:=| )\S+", "", entry["command"]) + "`"
 
 
 def _median(xs):
@@ -85,7 +88,7 @@ def demo_table(entry: dict) -> str:
     r = entry["results"]
     ablation = [k for k in ("ate_matcher_l2", "ate_backend_none", "ate_policy_off") if k in r["rows"][0]]
     header = ["seed", "scans", "ATE robust (m)", "ATE plain (m)", "plain / robust", "relations robust (mm)",
-              "relations plain (mm)", "dynamic precision", "recall", "simulator (scans/s)", "pipeline (s)"]
+              "relations plain (mm)", "dynamic precision", "recall", "simulator (scans/s)", "pipeline wall (s)"]
     names = {"ate_matcher_l2": "ATE, matcher L2 alone (m)", "ate_backend_none": "ATE, back-end kernel none (m)",
              "ate_policy_off": "ATE, edge policy off (m)"}
     header += [names[k] for k in ablation]
@@ -232,19 +235,20 @@ def headline(results: dict[str, dict]) -> str:
     if "radish" in results:
         e = results["radish"]
         r = e["results"]
-        for variant, bar_key, label in (("full", "cartographer_m", "Cartographer"),
-                                        ("odometry-only", "kummerle_scan_matching_m", "Kümmerle scan matching")):
+        for variant, bar_key, what in (
+                ("full", "cartographer_m", "Freiburg bags ({logs}): relation error of the full pipeline vs "
+                                           "Cartographer"),
+                ("odometry-only", "kummerle_scan_matching_m", "the same, loop closures off, vs Kümmerle's scan "
+                                                              "matching")):
             got = [row for row in r["rows"] if row["variant"] == variant]
-            if got:
-                what = ("Freiburg bags, full pipeline: relation error" if variant == "full" else
-                        "Freiburg bags, loop closures off: relation error")
-                rows.append([what, "; ".join(
-                    f"{row['log']} {row['trans_mean_m']:.4f} m ({label} {r['published'][row['log']][bar_key]})"
-                    for row in got), _command(e, "radish")])
-        got = [row for row in r["rows"] if row["variant"] == "full"]
-        if got:
-            rows.append(["Freiburg bags, full pipeline: log duration / CPU time (one core)", ", ".join(
-                f"{row['log']} {row['duration_s'] / row['cpu_s']:.0f}×" for row in got), _command(e, "radish")])
+            if not got:
+                continue
+            result = (" / ".join(f"{row['trans_mean_m']:.4f}" for row in got) + " m vs "
+                      + " / ".join(f"{r['published'][row['log']][bar_key]}" for row in got) + " m")
+            if variant == "full":
+                result += "; " + " / ".join(f"{row['duration_s'] / row['cpu_s']:.0f}×" for row in got) + \
+                    " faster than real time on one core"
+            rows.append([what.format(logs=", ".join(row["log"] for row in got)), result, _command(e, "radish")])
     if "open_loop" in results:
         e = results["open_loop"]
         r = e["results"]
