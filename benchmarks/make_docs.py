@@ -261,17 +261,24 @@ def headline(results: dict[str, dict]) -> str:
         e = results["kernels"]
         m = e["results"]["m3500"]
         by = {row["kernel"]: row for row in m["kernels"]}
-        shown = [k for k in ("screened", "dcs", "none") if k in by]
+        # the benchmark's own baseline: the fastest plain kernel within 2 % of the outlier-free ATE
+        plain = [r for r in m["kernels"] if not r["kernel"].startswith(("screened", "gnc"))
+                 and r["ratio_to_free"] <= 1.02]
+        shown = [k for k in ("screened",) if k in by]
+        if plain:
+            shown.append(min(plain, key=lambda r: r["cpu_seconds"])["kernel"])
+        shown += [k for k in ("dcs", "none") if k in by and k not in shown]
         rows.append([f"M3500 with {m['outliers']} wrong loop closures: ATE (outlier-free L2 "
-                     f"{m['outlier_free']['ate_m']:.4f} m)",
+                     f"{m['outlier_free']['ate_m']:.4f} m) and CPU time",
                      ", ".join(f"{k} {by[k]['ate_m']:.4f} m in {by[k]['cpu_seconds']:.1f} s" for k in shown),
                      _command(e, "kernels")])
     if "reading" in results:
         e = results["reading"]
         b = e["results"]["bag"]
         rows.append([f"reading the largest bag ({b['name']})",
-                     f"{b['scans'] / b['read_scans_s']:.0f} scans/s; time / plain `rosbags` deserialising "
-                     f"{b['read_scans_s'] / b['rosbags_deserialize_s']:.2f}", _command(e, "reading")])
+                     f"{b['scans'] / b['read_scans_s']:.0f} scans/s with odometry interpolated: "
+                     f"{b['read_scans_s'] / b['rosbags_deserialize_s']:.2f}× the time of a plain `rosbags` loop "
+                     f"that only deserialises the scans and odometry", _command(e, "reading")])
     if "calibrate" in results:
         e = results["calibrate"]
         rows.append(["beam-spacing self-calibration (`rsm-graph calibrate`), estimate vs stored", "; ".join(
