@@ -65,3 +65,10 @@ def common(ids, poses, truth: dict) -> tuple[np.ndarray, np.ndarray]:
     if len(keep) < 2:
         raise RsmError(f"only {len(keep)} of the graph's {len(ids)} vertex ids have a ground-truth pose")
     return poses[keep], np.array([truth[ids[k]] for k in keep])
+
+
+def remap_ids(truth: dict, stride: int = 1, offset: int = 0) -> dict:
+    """The truth with its vertex k renamed offset + stride·k (e.g. a GPS truth for every tenth pose)."""
+    if stride < 1 or offset < 0:
+        raise RsmError(f"ground-truth id mapping needs stride >= 1 and offset >= 0, got {stride}, {offset}")
+    return {offset + stride * int(k): v for k, v in truth.items()}

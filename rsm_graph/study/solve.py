@@ -25,7 +25,7 @@ CHI2_3DOF_999 = 16.26623619623813
 ACCEPTANCE_RULE = (
     "a loop closure is accepted when its final weight is >= 0.5: the kernel's weight w(r) at its whitened "
     "residual r for M-estimators (so L2 accepts everything), the GNC weight for GNC, and membership of the "
-    "final least-squares set for the screened method")
+    "final least-squares set for the screened and verified methods")
 
 
 @dataclass(frozen=True)
@@ -129,13 +129,18 @@ class Method:
     kernel: str = "none"          # mEstimator on loop closures (noise.KERNELS)
     constant: float | None = None  # kernel constant in whitened units (None: noise.KERNEL_DEFAULTS)
     gnc: str | None = None        # "TLS" | "GM": GncLMOptimizer, odometry + prior as known inliers
-    screened: bool = False        # our method: support pre-screen → robust stage → gated L2 refinement
+    screened: bool = False        # support pre-screen → robust stage → gated L2 refinement
+    verified: bool = False        # our method: folded chains, χ² gates, group check (study.verify)
 
 
 def parse_method(text: str) -> Method:
     """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``,
     ``screened-gnc-tls`` (GNC-TLS as the first robust stage), …"""
     name, _, const = text.strip().lower().partition(":")
+    if name == "verified":
+        if const:
+            raise ValueError(f"method {text!r}: 'verified' takes no constant")
+        return Method(text.strip(), kernel="cauchy", verified=True)
     constant = None
     if const:
         try:
@@ -279,7 +284,12 @@ def solve(graph, method: Method, initial=None, lm=None, screen: ScreenConfig = S
     lc_index = np.nonzero(~bank.odometry)[0]
     odo_index = np.nonzero(bank.odometry)[0]
     values = to_values(ids, p0)
-    if method.screened:
+    if method.verified:
+        from .verify import verified_solve
+
+        v = verified_solve(graph, ids, p0, lc_index)
+        poses, iterations, accepted = v.poses, v.iterations, v.accepted
+    elif method.screened:
         poses, iterations, accepted = _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, screen)
     elif method.gnc:
         fg, lc_factors = bank.factor_graph(ids[0], p0[0])
@@ -293,7 +303,7 @@ def solve(graph, method: Method, initial=None, lm=None, screen: ScreenConfig = S
         result, iterations = _lm(fg, values, lm)
         poses = values_to_array(result)
     r2 = whitened_residual2(graph, ids, poses, lc_index)
-    if method.screened:
+    if method.screened or method.verified:
         weight = accepted.astype(float)
     elif not method.gnc:
         weight = _kernel_weight(method.kernel, method.constant, r2)

@@ -13,10 +13,11 @@ A sweep file (YAML)::
       - {path: aces.clf, name: aces}
     pipeline_configs: [null]      # null = the default pipeline config
     kernels: [none, dcs, screened]
-    outliers: ["none", "random:500", "random:1000,local-group:200", "random:10%"]
+    outliers: ["none", "random:500", "random:1000,local-group:200", "random:10%", "aliasing:200"]
     seeds: [0, 1]
     group_size: 10
     window: 50
+    spacing: 5                    # aliasing groups: poses between their edges
     output: sweep_results         # folder for results.csv / results.json (default: next to the file)
 """
 from __future__ import annotations
@@ -41,6 +42,8 @@ class GraphEntry:
     path: str = field(metadata=dict(help="pose graph file (g2o / TORO / iSAM)"))
     ground_truth: str | None = field(default=None, metadata=dict(help="ground-truth file (optional)"))
     name: str | None = field(default=None, metadata=dict(help="label in the results (default: file stem)"))
+    gt_stride: int = field(default=1, metadata=dict(min=1, help="ground-truth vertex k is graph vertex "
+                                                                "gt_stride·k"))
 
 
 @dataclass(frozen=True)
@@ -61,7 +64,9 @@ class SweepConfig:
                                 metadata=dict(help="outlier levels: 'none' or MODE:COUNT[,MODE:P%...]"))
     seeds: list[int] = field(default_factory=lambda: [0], metadata=dict(help="outlier seeds"))
     group_size: int = field(default=10, metadata=dict(min=1, help="edges per outlier group"))
-    window: int = field(default=50, metadata=dict(min=2, help="max |i - j| of local outliers"))
+    window: int = field(default=50, metadata=dict(min=2, help="max |i - j| of local outliers, min |a - b| "
+                                                              "of aliasing groups"))
+    spacing: int = field(default=5, metadata=dict(min=1, help="poses between the edges of an aliasing group"))
     output: str | None = field(default=None, metadata=dict(help="results folder"))
 
 
@@ -96,17 +101,18 @@ def load_sweep(path) -> tuple[SweepConfig, Path]:
     if not cfg.graphs and not cfg.logs:
         raise ConfigError(f"{path}: the sweep needs at least one entry under graphs or logs")
     cfg = SweepConfig(
-        graphs=[GraphEntry(rel(g.path), rel(g.ground_truth), g.name or Path(g.path).name.split(".")[0])
-                for g in cfg.graphs],
+        graphs=[GraphEntry(rel(g.path), rel(g.ground_truth), g.name or Path(g.path).name.split(".")[0],
+                           g.gt_stride) for g in cfg.graphs],
         logs=[LogEntry(rel(entry.path), entry.name or Path(entry.path).name.split(".")[0]) for entry in cfg.logs],
         pipeline_configs=[rel(c) for c in cfg.pipeline_configs], kernels=cfg.kernels, outliers=cfg.outliers,
-        seeds=cfg.seeds, group_size=cfg.group_size, window=cfg.window, output=cfg.output)
+        seeds=cfg.seeds, group_size=cfg.group_size, window=cfg.window, spacing=cfg.spacing, output=cfg.output)
     out = Path(rel(cfg.output)) if cfg.output else base / f"{path.stem}_results"
     return cfg, out
 
 
 def cells(cfg: SweepConfig, work_dir: Path) -> list[dict]:
-    sources = [dict(source="graph", graph=g.path, ground_truth=g.ground_truth, name=g.name) for g in cfg.graphs]
+    sources = [dict(source="graph", graph=g.path, ground_truth=g.ground_truth, name=g.name, gt_stride=g.gt_stride)
+               for g in cfg.graphs]
     for entry in cfg.logs:
         for k, pc in enumerate(cfg.pipeline_configs):
             name = entry.name if len(cfg.pipeline_configs) == 1 else f"{entry.name}#{k}"
@@ -118,7 +124,7 @@ def cells(cfg: SweepConfig, work_dir: Path) -> list[dict]:
             for level in cfg.outliers:
                 for seed in (cfg.seeds if level != "none" else cfg.seeds[:1]):
                     cell = dict(src, kernel=kernel, outliers=level, seed=seed, group_size=cfg.group_size,
-                                window=cfg.window)
+                                window=cfg.window, spacing=cfg.spacing)
                     cell["key"] = f"{src['name']}|{kernel}|{level}|{seed}"
                     out.append(cell)
     return out
@@ -146,17 +152,19 @@ def run_cell(cell: dict) -> dict:
     try:
         from ..io.g2o import read_graph
         from .compare import compare
-        from .ground_truth import read_ground_truth
+        from .ground_truth import read_ground_truth, remap_ids
         from .outliers import parse_specs
 
         graph_path, gt_path = _graph_for(cell)
         graph = read_graph(graph_path)
         truth = read_ground_truth(gt_path) if gt_path else None
+        if truth is not None and cell.get("gt_stride", 1) != 1:
+            truth = remap_ids(truth, cell["gt_stride"])
         specs = [] if cell["outliers"] == "none" else parse_specs(cell["outliers"], cell["group_size"],
-                                                                  cell["window"])
+                                                                  cell["window"], cell.get("spacing", 5))
         rep = compare(graph, [cell["kernel"]], truth=truth, specs=specs, seed=cell["seed"])
         res = rep["kernels"][0]
-        row.update(status="ok", ate_m=res["ate_m"], ate_outlier_free_m=rep["outlier_free"]["ate_m"],
+        row.update(status="ok", ate_m=res["ate_m"], ate_outlier_free_m=rep.get("outlier_free", {}).get("ate_m"),
                    seconds=res["seconds"], iterations=res["iterations"], precision=res["precision"],
                    recall=res["recall"], outliers_accepted=res["outliers_accepted"],
                    inliers_rejected=res["inliers_rejected"], n_outliers=rep["outliers"]["count"])
@@ -254,5 +262,6 @@ def _line(row: dict) -> str:
         return f"  FAILED {row['key']}: {row['error']}"
     prec = "-" if row["precision"] is None else f"{row['precision']:.3f}"
     rec = "-" if row["recall"] is None else f"{row['recall']:.3f}"
-    return (f"  ok {row['key']}: ATE {row['ate_m']:.4f} m (outlier-free {row['ate_outlier_free_m']:.4f}), "
+    free = "-" if row["ate_outlier_free_m"] is None else f"{row['ate_outlier_free_m']:.4f}"
+    return (f"  ok {row['key']}: ATE {row['ate_m']:.4f} m (outlier-free {free}), "
             f"{row['seconds']:.2f} s, precision {prec}, recall {rec}")
