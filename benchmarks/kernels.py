@@ -7,8 +7,14 @@
    2 % of the outlier-free ATE in the same run.
 2. ATE vs number of random outliers (0 … 2000) per kernel on M3500, CSAIL, intel and city10000, plotted.
 3. The same study on a pipeline run's graph.g2o (`--pipeline-graph`, its own loop closures + injected).
+4. (`--real`, issue 19) Every method on graphs with real or realistic wrong loop closures: M3500 + the
+   classic mix, M3500 + the aliasing protocol, Bovisa04 / Bovisa06 as given (GPS truth of every tenth
+   pose), intel and CSAIL + aliasing groups, the pipeline's own graph of the demo log + aliasing groups
+   and random wrong loops, and M3500's odometry alone (no true loop closure) + aliasing groups. Per graph:
+   ATE, seconds, ratio to the best method's ATE; per method: median ratio; and the issue's checks.
 
     .venv/bin/python benchmarks/kernels.py [--quick] [--out DIR] [--skip-gnc] [--pipeline-graph G]
+    .venv/bin/python benchmarks/kernels.py --real [--quick] [--gnc] [--out DIR]
 """
 from __future__ import annotations
 
@@ -163,6 +169,123 @@ def pipeline_study(graph_path: Path, n: int) -> dict:
     return rep
 
 
+REAL_METHODS = ["none", "huber", "cauchy", "tukey", "geman_mcclure", "dcs", "screened", "verified"]
+OURS = "verified"
+
+
+def _odometry_only(graph):
+    from rsm_graph.io.g2o import PoseGraph2D
+
+    return PoseGraph2D(vertices={}, edges=tuple(e for e, o in zip(graph.edges, graph.odometry_mask()) if o),
+                       source=graph.source + " (odometry only)")
+
+
+def _demo_graph(out: Path) -> Path:
+    """graph.g2o of `rsm-graph run` on the demo log, made once in the output folder."""
+    g = out / "demo_run" / "graph.g2o"
+    if not g.exists():
+        from rsm_graph.pipeline import load_config, run_pipeline, write_outputs
+
+        print("running the pipeline on data/demo.clf.gz for its graph ...", flush=True)
+        write_outputs(run_pipeline(str(Path(__file__).resolve().parents[1] / "data" / "demo.clf.gz"),
+                                   load_config(None), progress=False), out / "demo_run")
+    return g
+
+
+def real_cases(data: Path, out: Path, quick: bool):
+    """(name, graph, truth or None, outlier specs, note) of the issue-19 table."""
+    from rsm_graph.io.g2o import read_graph
+    from rsm_graph.study.ground_truth import read_ground_truth, remap_ids
+    from rsm_graph.study.outliers import parse_specs
+
+    pg = data / "posegraph"
+    m3500 = read_graph(pg / "vertigo/manhattan-olson/manhattanOlson3500.g2o")
+    m_gt = read_ground_truth(pg / "vertigo/manhattan-groundtruth/manhattanOlson3500_nodes_groundTruth.dat")
+    yield "M3500+mix", m3500, m_gt, parse_specs("random:1000,local-group:200", group_size=10), "GT"
+    yield "M3500+alias", m3500, m_gt, parse_specs("aliasing:200", group_size=10), "GT"
+    for b in ("Bovisa04", "Bovisa06"):
+        g = read_graph(pg / f"rrr-bovisa/{b}_odometry_bow_tr.g2o")
+        gt = remap_ids(read_ground_truth(pg / f"rrr-bovisa/{b}_GT_GPS.g2o"), 10)
+        yield b, g, gt, [], "GPS, every 10th"
+    yield "intel+alias", read_graph(pg / "sesync/intel.g2o"), None, parse_specs("aliasing:100"), "free opt."
+    yield "CSAIL+alias", read_graph(pg / "sesync/CSAIL.g2o"), None, parse_specs("aliasing:50"), "free opt."
+    yield ("demo+alias", read_graph(_demo_graph(out)), None, parse_specs("aliasing:30,random:30", group_size=5),
+           "free opt.")
+    yield "M3500-odo+alias", _odometry_only(m3500), m_gt, parse_specs("aliasing:200", group_size=10), "GT"
+
+
+def real_table(data: Path, out: Path, methods, quick: bool) -> dict:
+    from rsm_graph.study.compare import compare
+
+    rows = {}
+    for name, graph, truth, specs, note in real_cases(data, out, quick):
+        rep = compare(graph, methods, truth=truth, specs=specs, seed=0)
+        ate_ = {r["kernel"]: r["ate_m"] for r in rep["kernels"]}
+        sec = {r["kernel"]: r["seconds"] for r in rep["kernels"]}
+        best = min(ate_.values())
+        ref = rep.get("outlier_free", rep.get("odometry_only"))
+        if name.startswith("M3500-odo"):
+            from rsm_graph.metrics import ate
+            from rsm_graph.study.ground_truth import common
+            from rsm_graph.study.init import spanning_tree_poses
+
+            ids, p0 = spanning_tree_poses(graph)
+            ref = {"ate_m": ate(*common(ids, p0, truth)).rmse, "what": "odometry alone"}
+        rows[name] = {"ate": ate_, "seconds": sec, "best": best, "ratio": {k: v / best for k, v in ate_.items()},
+                      "truth": note, "reference_ate_m": ref["ate_m"] if ref else None,
+                      "scored": rep.get("scored"), "injected": rep["outliers"]["count"],
+                      "accepted": {r["kernel"]: r["accepted"] for r in rep["kernels"]}}
+        print(f"{name:<16} " + "  ".join(f"{k} {ate_[k]:.3f}/{sec[k]:.1f}s" for k in methods), flush=True)
+    return rows
+
+
+def print_real(rows: dict, methods) -> dict:
+    names = list(rows)
+    w = 12
+    print("\nATE (m) per graph and method; [ratio to the best method on that graph]; seconds below")
+    print(f"{'graph':<16} {'ref ATE':>8} " + " ".join(f"{m[:w]:>{w}}" for m in methods))
+    for n in names:
+        r = rows[n]
+        ref = "-" if r["reference_ate_m"] is None else f"{r['reference_ate_m']:.3f}"
+        print(f"{n:<16} {ref:>8} " + " ".join(f"{r['ate'][m]:>6.3f}[{r['ratio'][m]:>4.2f}]".rjust(w) for m in methods))
+        print(f"{'  seconds':<16} {'':>8} " + " ".join(f"{r['seconds'][m]:>{w}.2f}" for m in methods))
+    med = {m: median([rows[n]["ratio"][m] for n in names]) for m in methods}
+    print(f"{'median ratio':<16} {'':>8} " + " ".join(f"{med[m]:>{w}.3f}" for m in methods))
+    checks = {}
+    if OURS in methods:
+        worst = max(names, key=lambda n: rows[n]["ratio"][OURS])
+        checks["ours_within_1.1_of_best_everywhere"] = {
+            "ok": all(rows[n]["ratio"][OURS] <= 1.1 for n in names),
+            "worst": worst, "worst_ratio": rows[worst]["ratio"][OURS]}
+        checks["ours_best_median_ratio"] = {"ok": med[OURS] <= min(med.values()), "ours": med[OURS],
+                                            "best": min(med, key=med.get), "best_median": min(med.values())}
+        speed = {}
+        for n in names:
+            good = [m for m in methods if m != OURS and rows[n]["ratio"][m] <= 1.1]
+            if good:
+                fast = min(good, key=lambda m: rows[n]["seconds"][m])
+                speed[n] = {"fastest_good": fast, "ratio": rows[n]["seconds"][OURS] / rows[n]["seconds"][fast]}
+        checks["ours_no_slower_than_2x_fastest_good"] = {
+            "ok": all(v["ratio"] <= 2 for v in speed.values()), "per_graph": speed}
+        mix = rows.get("M3500+mix")
+        if mix:
+            checks["m3500_mix_within_1.02_of_outlier_free"] = {
+                "ok": mix["ate"][OURS] <= 1.02 * mix["reference_ate_m"],
+                "ratio": mix["ate"][OURS] / mix["reference_ate_m"]}
+        odo = rows.get("M3500-odo+alias")
+        if odo:
+            checks["no_true_loops_within_1.1_of_odometry"] = {
+                "ok": odo["ate"][OURS] <= 1.1 * odo["reference_ate_m"],
+                "ratio": odo["ate"][OURS] / odo["reference_ate_m"]}
+        print("\nchecks (issue 19), our method = " + OURS)
+        for k, v in checks.items():
+            detail = {a: b for a, b in v.items() if a not in ("ok", "per_graph")}
+            print(f"  {'PASS' if v['ok'] else 'FAIL'} {k}: {detail}")
+        for n, v in checks["ours_no_slower_than_2x_fastest_good"]["per_graph"].items():
+            print(f"      {n}: {v['ratio']:.2f}x the time of {v['fastest_good']}")
+    return {"median_ratio": med, "checks": checks}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer kernels and outlier levels, no GNC")
@@ -174,10 +297,26 @@ def main() -> int:
     ap.add_argument("--no-table", action="store_true", help="skip the M3500 table")
     ap.add_argument("--out", default="kernels_results", help="folder for kernels.json and the plots")
     ap.add_argument("--pipeline-graph", help="graph.g2o of an `rsm-graph run` for part 3")
+    ap.add_argument("--real", action="store_true", help="only part 4: the real-wrong-loop-closure table")
+    ap.add_argument("--gnc", action="store_true", help="part 4: add gnc-tls and gnc-gm (slow)")
     args = ap.parse_args()
     data = shared_data()
     print(pin_one_core())
     import rsm_graph.study.solve  # noqa: F401  (imports outside the timings)
+
+    if args.real:
+        from rsm_graph.atomic import write_text
+
+        out = Path(args.out)
+        methods = REAL_METHODS + (["gnc-tls", "gnc-gm"] if args.gnc else [])
+        if args.quick:
+            methods = ["none", "cauchy", "dcs", "screened", OURS]
+        rows = real_table(data, out, methods, args.quick)
+        summary = print_real(rows, methods)
+        write_text(out / "kernels_real.json", json.dumps({"graphs": rows, **summary}, indent=1, default=float)
+                   + "\n")
+        print(f"results: {out / 'kernels_real.json'}")
+        return 0
 
     methods = [m for m in ALL if not ((args.quick or args.skip_gnc) and m.startswith("gnc"))]
     result = {} if args.no_table else {"m3500": m3500_table(data, methods, 3 if args.quick else args.repeats)}

@@ -52,8 +52,10 @@ def test_without_ground_truth_the_outlier_free_optimum_serves(files, capsys):
     out = files / "n.json"
     assert main(["compare-kernels", str(files / "g.g2o"), "--kernels", "none", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data["ground_truth"] == "outlier-free optimum" and data["outliers"]["count"] == 0
-    assert data["kernels"][0]["ate_m"] < 1e-6 and data["outlier_free"]["ate_m"] < 1e-9
+    # nothing injected: the graph is scored as given, against its own L2 optimum (and says so)
+    assert data["ground_truth"] == "L2 optimum of the graph as given" and data["outliers"]["count"] == 0
+    assert data["kernels"][0]["ate_m"] < 1e-6 and "outlier_free" not in data
+    assert data["odometry_only"]["ate_m"] > 1e-3
 
 
 def test_outlier_percent(files, capsys):
@@ -125,3 +127,36 @@ def test_m3500_protocol_on_real_data(shared_data):
     ours = rep["kernels"][0]
     assert ours["ate_m"] <= 1.02 * free
     assert ours["precision"] > 0.99 and ours["recall"] > 0.99
+
+
+def test_graph_as_given_with_a_strided_truth(tmp_path, capsys):
+    """--outliers 0 and a truth of every 2nd pose: scored on those, no undefined columns, decisions listed."""
+    graph, truth = square_laps(laps=3, side=10, seed=1)
+    write_g2o(tmp_path / "g.g2o", graph)
+    ks = [k for k in sorted(truth) if k % 2 == 0]
+    write_tum(tmp_path / "half.tum", np.array([k // 2 for k in ks], dtype=float), np.array([truth[k] for k in ks]))
+    out = tmp_path / "r.json"
+    assert main(["compare-kernels", str(tmp_path / "g.g2o"), "--ground-truth", str(tmp_path / "half.tum"),
+                 "--gt-stride", "2", "--outliers", "0", "--kernels", "none,verified", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"ATE scored on {len(ks)} of {len(truth)} vertices" in text
+    assert "× free" not in text and "recall" not in text.split("\n")[3] and "odometry alone" in text
+    data = json.loads(out.read_text())
+    assert "outlier_free" not in data and data["scored"]["vertices"] == len(ks)
+    by = {k["kernel"]: k for k in data["kernels"]}
+    assert by["none"]["precision"] is None and by["none"]["outliers_accepted"] is None
+    n_lc = int((~graph.odometry_mask()).sum())
+    lcs = [k for k, o in enumerate(graph.odometry_mask()) if not o]
+    assert by["none"]["accepted_edges"] == lcs and by["none"]["accepted"] == n_lc
+    assert set(by["verified"]["accepted_edges"]) <= set(lcs)
+    # scored on the right vertices: the same truth unstrided covers other ids and gives another ATE
+    assert main(["compare-kernels", str(tmp_path / "g.g2o"), "--ground-truth", str(tmp_path / "half.tum"),
+                 "--outliers", "0", "--kernels", "none", "--json", str(tmp_path / "w.json")]) == 0
+    wrong = json.loads((tmp_path / "w.json").read_text())
+    assert "truth ids 0–" in capsys.readouterr().out
+    assert wrong["kernels"][0]["ate_m"] > 10 * by["none"]["ate_m"]
+
+
+def test_gt_stride_needs_a_ground_truth(files, capsys):
+    assert main(["compare-kernels", str(files / "g.g2o"), "--gt-stride", "10"]) == 2
+    assert "--gt-stride" in capsys.readouterr().err

@@ -47,13 +47,25 @@ class ReducedGraph:
         first = int(self.ids[self.key[0]])
         pose = self.dead[self.key[0]] if anchor_pose is None else anchor_pose
         fg.add(gtsam.PriorFactorPose2(first, se2.to_pose2(pose), gtsam.noiseModel.Isotropic.Sigma(3, 1e-6)))
+        cache = self.__dict__.setdefault("_models", {})
         for k in np.concatenate([np.nonzero(self.inlier)[0], np.asarray(lc_edges, dtype=int)]):
-            model = noise.from_information(self.info[k])
-            if not self.inlier[k]:
-                model = noise.robust(model, kernel, constant)
-            fg.add(gtsam.BetweenFactorPose2(int(self.ij[k, 0]), int(self.ij[k, 1]), se2.to_pose2(self.z[k]),
-                                            model))
+            robust = not self.inlier[k]
+            key = (int(k), kernel if robust else "none", constant if robust else None)
+            model = cache.get(key)
+            if model is None:
+                model = noise.from_information(self.info[k])
+                if robust:
+                    model = noise.robust(model, kernel, constant)
+                cache[key] = model
+            fg.add(gtsam.BetweenFactorPose2(int(self.ij[k, 0]), int(self.ij[k, 1]), self._pose2(k), model))
         return fg
+
+    def _pose2(self, k: int):
+        cache = self.__dict__.setdefault("_poses", {})
+        p = cache.get(k)
+        if p is None:
+            p = cache[k] = se2.to_pose2(self.z[k])
+        return p
 
     def residual2(self, key_poses: np.ndarray, edges) -> np.ndarray:
         """Squared whitened residual of the given reduced edges at key-vertex poses (K, 3)."""

@@ -9,22 +9,34 @@
    than stated are what wrong loop closures look like, so the gate never widens beyond the stated model.
 4. Least squares on odometry + kept loop closures, re-gated until the set is stable (near misses are
    re-tested inside the fit), so with no outlier left the answer is the least-squares optimum.
-5. Group check: loop closures that agree over short odometry segments form groups
+5. Group check (a bounded number of rounds and groups): loop closures that agree over short odometry segments form groups
    (:mod:`rsm_graph.study.groups`); a whole group is dropped when removing it lowers the total χ² of the
    graph by more than χ²_{3k}(99 %) · s (k = its size): a group of wrong but mutually consistent loop
    closures is paid for by bending the odometry, which a per-edge residual does not show.
+6. Consensus: the screened method (support pre-screen, robust stage, relative fence; exact on the
+   Sünderhauf–Protzel protocols, where the Cauchy stage from dead reckoning can fall into a wrong basin)
+   runs too, and the answer is the solution with more loop closures consistent with the stated noise
+   model (r² ≤ χ²₃(1 − α/L)); ties go to the screened one. This is consensus maximisation, as in RANSAC.
+
+Per-edge gates are family-wise: with L loop closures a 1 − α/L quantile wrongly rejects α = 1 % of an
+inlier in expectation, so the rule is the same for 200 loop closures as for 3000.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammainccinv
 
 from .groups import loop_closure_groups
 from .reduce import reduce_graph
 
 P_GATE = 0.99
+
+
+def chi2_isf(q: float, dof: int) -> float:
+    """χ²(dof) upper quantile: P(X > x) = q (scipy.stats is slow to import; this is its formula)."""
+    return float(2.0 * gammainccinv(0.5 * dof, q))
 CHI2_3_MEDIAN = 2.3659738843753377
 
 
@@ -37,6 +49,8 @@ class VerifyConfig:
     leverage_band: float = 10.0  # excluded edges within this × the gate are re-tested inside the fit
     check_iterations: int = 15   # LM budget of each leave-one-group-out solve (warm-started)
     check_tol: float = 1e-3
+    check_groups: int = 8        # groups tested per round: those with the largest χ² per degree of freedom
+    check_rounds: int = 3        # rounds of the group check (one group dropped per round)
 
 
 @dataclass(frozen=True)
@@ -89,7 +103,8 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig())
     c = noise.KERNEL_DEFAULTS[cfg.kernel]
     trusted = r2 <= c * c  # Cauchy weight ≥ 0.5
     s = min(1.0, float(np.median(r2[trusted]) / CHI2_3_MEDIAN)) if trusted.any() else 1.0
-    gate = chi2.ppf(P_GATE, 3) * s
+    # family-wise: with L tests, a 1 − α/L quantile wrongly rejects α inliers in expectation (α = 1 − P_GATE)
+    gate = chi2_isf((1 - P_GATE) / L, 3) * s
     accepted = r2 <= gate
     tried = accepted.copy()
     for _ in range(cfg.max_rounds):
@@ -103,14 +118,20 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig())
         accepted = (accepted & ~drop) | candidates
     labels = loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
     dropped = 0
+    n_groups = max(1, len(np.unique(labels[accepted])))
     F = total(kp, accepted)
-    while accepted.any():
+    for _ in range(cfg.check_rounds):
+        if not accepted.any():
+            break
         worst, worst_excess, worst_kp = None, 0.0, None
-        for gl in np.unique(labels[accepted]):
+        r2 = R.residual2(kp, lcr)
+        live = np.unique(labels[accepted])
+        per_dof = np.array([r2[accepted & (labels == gl)].mean() for gl in live])
+        for gl in live[np.argsort(-per_dof)][:cfg.check_groups]:
             members = accepted & (labels == gl)
             without = accepted & ~members
             k2 = solve(without, start=kp, quick=True)
-            excess = (F - total(k2, without)) / (chi2.ppf(P_GATE, 3 * members.sum()) * s)
+            excess = (F - total(k2, without)) / (chi2_isf((1 - P_GATE) / n_groups, 3 * members.sum()) * s)
             if excess > 1.0 and excess > worst_excess:
                 worst, worst_excess, worst_kp = gl, excess, k2
         if worst is None:
@@ -120,3 +141,13 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig())
         F = total(kp, accepted)
         dropped += 1
     return Verified(R.expand(kp), accepted, iterations, s, labels, dropped)
+
+
+def consensus(graph, ids, poses, lc_index) -> int:
+    """Loop closures consistent with the stated noise model at ``poses``: r² ≤ χ²₃(1 − α/L), α = 1 − P_GATE."""
+    from .solve import whitened_residual2
+
+    if not len(lc_index):
+        return 0
+    r2 = whitened_residual2(graph, ids, poses, lc_index)
+    return int((r2 <= chi2_isf((1 - P_GATE) / len(lc_index), 3)).sum())
