@@ -285,16 +285,15 @@ def solve(graph, method: Method, initial=None, lm=None, screen: ScreenConfig = S
     odo_index = np.nonzero(bank.odometry)[0]
     values = to_values(ids, p0)
     if method.verified:
-        from .verify import consensus, verified_solve
+        from .verify import normalised_chi2, verified_solve
 
         v = verified_solve(graph, ids, p0, lc_index)
         scr = _screened(bank, Method("screened", kernel="geman_mcclure", screened=True), ids, p0, values,
                         lc_index, odo_index, lm, screen)
-        if consensus(graph, ids, scr[0], lc_index) >= consensus(graph, ids, v.poses, lc_index):
-            poses, iterations, accepted = scr
-            iterations += v.iterations
-        else:
-            poses, iterations, accepted = v.poses, v.iterations, v.accepted
+        candidates = [(scr[0], scr[2]), (v.poses, v.accepted), (v.robust_poses, v.robust_accepted)]
+        score = [normalised_chi2(graph, ids, c[0], c[1], lc_index) for c in candidates]
+        poses, accepted = candidates[int(np.argmin(score))]
+        iterations = scr[1] + v.iterations
     elif method.screened:
         poses, iterations, accepted = _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, screen)
     elif method.gnc:

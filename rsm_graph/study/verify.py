@@ -9,14 +9,17 @@
    than stated are what wrong loop closures look like, so the gate never widens beyond the stated model.
 4. Least squares on odometry + kept loop closures, re-gated until the set is stable (near misses are
    re-tested inside the fit), so with no outlier left the answer is the least-squares optimum.
-5. Group check (a bounded number of rounds and groups): loop closures that agree over short odometry segments form groups
+5. Group check (optional, ``check_rounds`` > 0; off by default — on the benchmark graphs it cost more
+   time than it gained): loop closures that agree over short odometry segments form groups
    (:mod:`rsm_graph.study.groups`); a whole group is dropped when removing it lowers the total χ² of the
    graph by more than χ²_{3k}(99 %) · s (k = its size): a group of wrong but mutually consistent loop
    closures is paid for by bending the odometry, which a per-edge residual does not show.
-6. Consensus: the screened method (support pre-screen, robust stage, relative fence; exact on the
-   Sünderhauf–Protzel protocols, where the Cauchy stage from dead reckoning can fall into a wrong basin)
-   runs too, and the answer is the solution with more loop closures consistent with the stated noise
-   model (r² ≤ χ²₃(1 − α/L)); ties go to the screened one. This is consensus maximisation, as in RANSAC.
+6. Choice: the screened method (support pre-screen, robust stage, relative fence; exact on the
+   Sünderhauf–Protzel protocols, where a robust stage from dead reckoning can fall into a wrong basin)
+   runs too, and of the three solutions (screened, steps 2 and 4) the answer is the one whose accepted
+   set is most self-consistent: the lowest total χ² of odometry + accepted loop closures over its
+   expectation s · 3m (:func:`normalised_chi2`). A set that bends the odometry to fit wrong loop
+   closures pays for it in the odometry's χ²; a wrong basin pays in the loop closures'.
 
 Per-edge gates are family-wise: with L loop closures a 1 − α/L quantile wrongly rejects α = 1 % of an
 inlier in expectation, so the rule is the same for 200 loop closures as for 3000.
@@ -47,10 +50,10 @@ class VerifyConfig:
     group_gate: float = 16.26623619623813  # χ²₃(99.9 %) on the small cycle of two loop closures
     max_rounds: int = 8
     leverage_band: float = 10.0  # excluded edges within this × the gate are re-tested inside the fit
-    check_iterations: int = 15   # LM budget of each leave-one-group-out solve (warm-started)
+    check_iterations: int = 30   # LM budget of the robust stage and of each leave-one-group-out solve
     check_tol: float = 1e-3
     check_groups: int = 8        # groups tested per round: those with the largest χ² per degree of freedom
-    check_rounds: int = 3        # rounds of the group check (one group dropped per round)
+    check_rounds: int = 0        # rounds of the group check (one group dropped per round); off by default
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,8 @@ class Verified:
     scale: float             # s of the gates
     groups: np.ndarray       # (L,) group label of each loop closure
     groups_dropped: int
+    robust_poses: np.ndarray     # the robust stage's solution (step 2) …
+    robust_accepted: np.ndarray  # … and the loop closures it trusts (kernel weight ≥ 0.5)
 
 
 def _lm(fg, values, max_iterations=100, tol=1e-5):
@@ -95,8 +100,8 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig())
         return float(R.residual2(kp, np.concatenate([inl, lcr[mask]])).sum())
 
     if L == 0:
-        return Verified(p0, np.zeros(0, bool), 0, 1.0, np.zeros(0, int), 0)
-    kp = solve(np.ones(L, bool), cfg.kernel)
+        return Verified(p0, np.zeros(0, bool), 0, 1.0, np.zeros(0, int), 0, p0, np.zeros(0, bool))
+    kp = solve(np.ones(L, bool), cfg.kernel, quick=True)
     r2 = R.residual2(kp, lcr)
     from ..backend import noise
 
@@ -106,6 +111,7 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig())
     # family-wise: with L tests, a 1 − α/L quantile wrongly rejects α inliers in expectation (α = 1 − P_GATE)
     gate = chi2_isf((1 - P_GATE) / L, 3) * s
     accepted = r2 <= gate
+    robust_poses, robust_accepted = R.expand(kp), trusted
     tried = accepted.copy()
     for _ in range(cfg.max_rounds):
         kp = solve(accepted, start=kp)
@@ -140,14 +146,35 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig())
         kp = solve(accepted, start=worst_kp)
         F = total(kp, accepted)
         dropped += 1
-    return Verified(R.expand(kp), accepted, iterations, s, labels, dropped)
+    return Verified(R.expand(kp), accepted, iterations, s, labels, dropped, robust_poses, robust_accepted)
 
 
-def consensus(graph, ids, poses, lc_index) -> int:
-    """Loop closures consistent with the stated noise model at ``poses``: r² ≤ χ²₃(1 − α/L), α = 1 − P_GATE."""
+def normalised_chi2(graph, ids, poses, accepted, lc_index) -> float:
+    """Total χ² of odometry + accepted loop closures over its χ² expectation s · 3m (m accepted, s their
+    scale capped at 1, as for the gates): ≈ 1 for a self-consistent set, ≫ 1 for a set that bends the
+    odometry to fit wrong loop closures."""
     from .solve import whitened_residual2
 
-    if not len(lc_index):
-        return 0
-    r2 = whitened_residual2(graph, ids, poses, lc_index)
-    return int((r2 <= chi2_isf((1 - P_GATE) / len(lc_index), 3)).sum())
+    m = int(accepted.sum())
+    if m == 0:
+        return np.inf
+    odo = np.nonzero(graph.odometry_mask())[0]
+    r_lc = whitened_residual2(graph, ids, poses, lc_index[accepted])
+    total = float(r_lc.sum() + whitened_residual2(graph, ids, poses, odo).sum())
+    s = min(1.0, float(np.median(r_lc) / CHI2_3_MEDIAN))
+    return total / (3 * m * max(s, 1e-12))
+
+
+def mixture_cost(graph, ids, poses, lc_index) -> float:
+    """Negative log-likelihood (× 2, up to a constant) of ``poses`` under the inlier/outlier mixture:
+    odometry χ² + Σ over loop closures of min(r², τ), τ = χ²₃(1 − α/L) — a loop closure costs its χ² if
+    it is believed, and a fixed τ if it is not. The same objective for every candidate solution, so it
+    scores solutions, not the sets their methods chose."""
+    from .solve import whitened_residual2
+
+    odo = np.nonzero(graph.odometry_mask())[0]
+    total = float(whitened_residual2(graph, ids, poses, odo).sum())
+    if len(lc_index):
+        tau = chi2_isf((1 - P_GATE) / len(lc_index), 3)
+        total += float(np.minimum(whitened_residual2(graph, ids, poses, lc_index), tau).sum())
+    return total

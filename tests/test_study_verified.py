@@ -1,0 +1,60 @@
+"""Our 'verified' method: exact where the screened method is, and it picks the self-consistent solution."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rsm_graph.io.g2o import PoseGraph2D
+from rsm_graph.metrics import ate
+from rsm_graph.study import solve
+from rsm_graph.study.init import spanning_tree_poses
+from rsm_graph.study.outliers import inject, parse_specs
+from rsm_graph.study.synthetic import square_laps
+from rsm_graph.study.verify import chi2_isf, normalised_chi2
+
+
+@pytest.fixture(scope="module")
+def laps():
+    graph, truth = square_laps(laps=3, side=10, seed=0)
+    return graph, np.array([truth[k] for k in sorted(truth)])
+
+
+def test_chi2_quantiles():
+    assert chi2_isf(0.01, 3) == pytest.approx(solve.CHI2_3DOF_99, rel=1e-12)
+    assert chi2_isf(0.001, 3) == pytest.approx(solve.CHI2_3DOF_999, rel=1e-12)
+
+
+@pytest.mark.parametrize("mix", ["random:40,local-group:10", "aliasing:20"])
+def test_rejects_every_wrong_loop_closure(laps, mix):
+    """No wrong loop closure accepted; a few real ones may be left out (here the Cauchy stage's trusted
+    set wins the choice and drops 4–5 of 81), which costs under 10 % of the outlier-free ATE."""
+    graph, truth = laps
+    c = inject(graph, parse_specs(mix, group_size=5, window=20, spacing=2), seed=0)
+    free = ate(solve.solve(graph, solve.parse_method("none")).poses, truth).rmse
+    ours = solve.solve(c.graph, solve.parse_method("verified"))
+    wrong = c.is_outlier[ours.lc_index]
+    assert not (ours.lc_accepted & wrong).any() and (ours.lc_accepted | wrong).sum() >= len(wrong) - 6
+    assert ate(ours.poses, truth).rmse <= 1.1 * free
+    l2 = ate(solve.solve(c.graph, solve.parse_method("none")).poses, truth).rmse
+    assert l2 > 3 * free  # the wrong loop closures do hurt least squares
+
+
+def test_normalised_chi2_tells_a_bent_solution_from_a_consistent_one(laps):
+    """Accepting wrong loop closures and fitting them costs odometry χ²: the score rises well above 1."""
+    graph, truth = laps
+    c = inject(graph, parse_specs("aliasing:20", group_size=5, window=20, spacing=2), seed=1)
+    lc = np.nonzero(~c.graph.odometry_mask())[0]
+    l2 = solve.solve(c.graph, solve.parse_method("none"))             # fits everything, wrong included
+    clean = solve.solve(c.graph, solve.parse_method("verified"))
+    everything = np.ones(len(lc), dtype=bool)
+    bent = normalised_chi2(c.graph, l2.ids, l2.poses, everything, lc)
+    good = normalised_chi2(c.graph, clean.ids, clean.poses, clean.lc_accepted, lc)
+    assert good < 2.0 < 10 * good < bent
+
+
+def test_no_loop_closures_at_all_is_dead_reckoning():
+    graph, _ = square_laps(laps=1, side=10, seed=0)
+    odo = PoseGraph2D(vertices={}, edges=tuple(e for e, o in zip(graph.edges, graph.odometry_mask()) if o))
+    ours = solve.solve(odo, solve.parse_method("verified"))
+    np.testing.assert_allclose(ours.poses, spanning_tree_poses(odo)[1], atol=1e-6)
+    assert len(ours.lc_accepted) == 0
