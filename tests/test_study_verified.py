@@ -58,3 +58,19 @@ def test_no_loop_closures_at_all_is_dead_reckoning():
     ours = solve.solve(odo, solve.parse_method("verified"))
     np.testing.assert_allclose(ours.poses, spanning_tree_poses(odo)[1], atol=1e-6)
     assert len(ours.lc_accepted) == 0
+
+
+def test_gnc_tls_auto_threshold(laps):
+    """gnc-tls-auto: threshold χ²₃(1 − α/L) · s from a Cauchy pilot; it copes with the local groups."""
+    from rsm_graph.study.verify import auto_inlier_threshold
+
+    graph, truth = laps
+    c = inject(graph, parse_specs("random:40,local-group:10", group_size=5, window=20), seed=0)
+    lc = np.nonzero(~c.graph.odometry_mask())[0]
+    ids, p0 = spanning_tree_poses(c.graph)
+    th = auto_inlier_threshold(c.graph, ids, p0, lc)
+    assert 0 < th <= chi2_isf(0.01 / len(lc), 3)
+    free = ate(solve.solve(graph, solve.parse_method("none")).poses, truth).rmse
+    gnc = solve.solve(c.graph, solve.parse_method("gnc-tls-auto"))
+    assert ate(gnc.poses, truth).rmse < 1.1 * free
+    assert not (gnc.lc_accepted & c.is_outlier[gnc.lc_index]).any()

@@ -12,7 +12,8 @@ DESCRIPTION = (
     "method's accepted loop closures in the JSON, and leaves out precision/recall. The output says on how "
     "many vertices the ATE is scored (see --gt-stride for a truth of every K-th pose). Aliasing protocol: "
     "groups of wrong loop closures consistent with each other and the odometry (--outlier-mode aliasing). Methods: none (L2), huber, cauchy, tukey, "
-    "geman_mcclure, welsch, dcs (constants in whitened units, optional NAME:CONSTANT), gnc-tls, gnc-gm, and "
+    "geman_mcclure, welsch, dcs (constants in whitened units, optional NAME:CONSTANT), gnc-tls, gnc-gm, "
+    "gnc-tls-auto / gnc-gm-auto (inlier threshold from the graph's own residuals), and "
     "screened[-KERNEL] (support pre-screen, robust stage, gated least squares) and verified (ours: folded "
     "odometry chains, χ² gates from the stated noise model, group-wise χ² check).")
 

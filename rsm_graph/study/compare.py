@@ -54,6 +54,8 @@ def _ratio(a: int, b: int) -> float | None:
 def method_constant(m: Method) -> float | None:
     if m.constant is not None:
         return m.constant
+    if m.auto_threshold:
+        return None  # chosen per graph (see study.verify.auto_inlier_threshold)
     if m.gnc:
         return CHI2_3DOF_99
     return noise.KERNEL_DEFAULTS["geman_mcclure" if m.screened and m.kernel == "none" else m.kernel]

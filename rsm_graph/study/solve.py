@@ -131,12 +131,17 @@ class Method:
     gnc: str | None = None        # "TLS" | "GM": GncLMOptimizer, odometry + prior as known inliers
     screened: bool = False        # support pre-screen → robust stage → gated L2 refinement
     verified: bool = False        # our method: folded chains, χ² gates, group check (study.verify)
+    auto_threshold: bool = False  # GNC: inlier threshold from the graph's own residuals (gnc-tls-auto)
 
 
 def parse_method(text: str) -> Method:
     """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``,
     ``screened-gnc-tls`` (GNC-TLS as the first robust stage), …"""
     name, _, const = text.strip().lower().partition(":")
+    if name in ("gnc-tls-auto", "gnc-gm-auto"):
+        if const:
+            raise ValueError(f"method {text!r}: the automatic threshold takes no constant")
+        return Method(text.strip(), gnc=GNC_LOSSES[name[:-5]], auto_threshold=True)
     if name == "verified":
         if const:
             raise ValueError(f"method {text!r}: 'verified' takes no constant")
@@ -299,7 +304,12 @@ def solve(graph, method: Method, initial=None, lm=None, screen: ScreenConfig = S
     elif method.gnc:
         fg, lc_factors = bank.factor_graph(ids[0], p0[0])
         known = np.setdiff1d(np.arange(fg.size()), lc_factors)
-        result, w = _gnc(fg, values, method.gnc, known, method.constant, lm)
+        threshold = method.constant
+        if method.auto_threshold:
+            from .verify import auto_inlier_threshold
+
+            threshold = auto_inlier_threshold(graph, ids, p0, lc_index)
+        result, w = _gnc(fg, values, method.gnc, known, threshold, lm)
         poses = values_to_array(result)
         weight = w[lc_factors]
         iterations = -1  # GncLMOptimizer does not expose its iteration count

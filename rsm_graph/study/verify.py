@@ -178,3 +178,22 @@ def mixture_cost(graph, ids, poses, lc_index) -> float:
         tau = chi2_isf((1 - P_GATE) / len(lc_index), 3)
         total += float(np.minimum(whitened_residual2(graph, ids, poses, lc_index), tau).sum())
     return total
+
+
+def auto_inlier_threshold(graph, ids, p0, lc_index, kernel: str = "cauchy") -> float:
+    """GNC inlier threshold on r² from the graph's own residuals: χ²₃(1 − α/L) · s, with s the scale of
+    the loop closures a robust pilot (Cauchy on the folded graph) trusts, capped at 1 as for the gates."""
+    from ..backend import noise
+    from .solve import to_values, values_to_array
+
+    L = len(lc_index)
+    if L == 0:
+        return chi2_isf(1 - P_GATE, 3)
+    R = reduce_graph(graph, (ids, p0))
+    lcr = np.nonzero(~R.inlier)[0]
+    res, _ = _lm(R.factor_graph(lcr, kernel), to_values(R.key_ids, R.dead[R.key]), 30, 1e-3)
+    r2 = R.residual2(values_to_array(res), lcr)
+    c = noise.KERNEL_DEFAULTS[kernel]
+    trusted = r2 <= c * c
+    s = min(1.0, float(np.median(r2[trusted]) / CHI2_3_MEDIAN)) if trusted.any() else 1.0
+    return chi2_isf((1 - P_GATE) / L, 3) * s
