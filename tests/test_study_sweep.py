@@ -44,7 +44,12 @@ def test_sweep_on_local_cluster_streams_reports_failures_and_resumes(sweep_file,
     assert len(ok) == 6 and all(r["graph"] == "sq" for r in ok)  # ...and the rest went on
     assert len(failed) == 6 and all("no such file" in r["error"] for r in failed)
     clean_screened = next(r for r in ok if r["kernel"] == "screened" and r["outliers"] == "none")
-    assert float(clean_screened["ate_m"]) == pytest.approx(float(clean_screened["ate_outlier_free_m"]), rel=1e-3)
+    clean_l2 = next(r for r in ok if r["kernel"] == "none" and r["outliers"] == "none")
+    # nothing injected: the graph is scored as given, so there is no outlier-free column to fill
+    assert clean_screened["ate_outlier_free_m"] in ("", None)
+    assert float(clean_screened["ate_m"]) == pytest.approx(float(clean_l2["ate_m"]), rel=1e-3)
+    noisy = next(r for r in ok if r["kernel"] == "screened" and r["outliers"] != "none")
+    assert float(noisy["ate_m"]) == pytest.approx(float(noisy["ate_outlier_free_m"]), rel=1e-3)
     data = json.loads((out_dir / "results.json").read_text())
     assert data["cells"] == 12 and data["ok"] == 6 and data["failed"] == 6
     printed = capsys.readouterr().out
