@@ -62,7 +62,7 @@ class Verified:
     accepted: np.ndarray     # (L,) bool over the loop closures (graph order)
     iterations: int
     scale: float             # s of the gates
-    groups: np.ndarray       # (L,) group label of each loop closure
+    groups: np.ndarray       # (L,) group label of each loop closure (its own index without a group check)
     groups_dropped: int
     robust_poses: np.ndarray     # the robust stage's solution (step 2) …
     robust_accepted: np.ndarray  # … and the loop closures it trusts (kernel weight ≥ 0.5)
@@ -122,7 +122,8 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig())
             break
         tried |= candidates
         accepted = (accepted & ~drop) | candidates
-    labels = loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
+    labels = (loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
+              if cfg.check_rounds > 0 else np.arange(L))
     dropped = 0
     n_groups = max(1, len(np.unique(labels[accepted])))
     F = total(kp, accepted)
@@ -163,21 +164,6 @@ def normalised_chi2(graph, ids, poses, accepted, lc_index) -> float:
     total = float(r_lc.sum() + whitened_residual2(graph, ids, poses, odo).sum())
     s = min(1.0, float(np.median(r_lc) / CHI2_3_MEDIAN))
     return total / (3 * m * max(s, 1e-12))
-
-
-def mixture_cost(graph, ids, poses, lc_index) -> float:
-    """Negative log-likelihood (× 2, up to a constant) of ``poses`` under the inlier/outlier mixture:
-    odometry χ² + Σ over loop closures of min(r², τ), τ = χ²₃(1 − α/L) — a loop closure costs its χ² if
-    it is believed, and a fixed τ if it is not. The same objective for every candidate solution, so it
-    scores solutions, not the sets their methods chose."""
-    from .solve import whitened_residual2
-
-    odo = np.nonzero(graph.odometry_mask())[0]
-    total = float(whitened_residual2(graph, ids, poses, odo).sum())
-    if len(lc_index):
-        tau = chi2_isf((1 - P_GATE) / len(lc_index), 3)
-        total += float(np.minimum(whitened_residual2(graph, ids, poses, lc_index), tau).sum())
-    return total
 
 
 def auto_inlier_threshold(graph, ids, p0, lc_index, kernel: str = "cauchy") -> float:
