@@ -18,6 +18,14 @@ QUANTILES = {0.5: 2.3659738843753377, 0.9: 6.251388631170325, 0.95: 7.8147279032
              0.99: 11.344866730144373, 0.999: 16.26623619623813}
 
 
+def upper_quantile(q: float, dof: int = 3) -> float:
+    """x with P(X > x) = q for X ~ χ²(dof), any q and dof (scipy.stats.chi2.isf's formula; scipy.stats
+    itself is slow to import): the gates of family-wise tests, at 1 % / L for L loop closures."""
+    from scipy.special import gammainccinv
+
+    return float(2.0 * gammainccinv(0.5 * dof, q))
+
+
 def quantile(p: float) -> float:
     """The p-quantile of χ²(3) for one of the tabulated probabilities."""
     if p not in QUANTILES:

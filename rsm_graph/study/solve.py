@@ -27,7 +27,7 @@ CHI2_3DOF_999 = chi2.quantile(0.999)
 ACCEPTANCE_RULE = (
     "a loop closure is accepted when its final weight is >= 0.5: the kernel's weight w(r) at its whitened "
     "residual r for M-estimators (so L2 accepts everything), the GNC weight for GNC, and membership of the "
-    "final least-squares set for the screened method")
+    "final least-squares set for the screened and verified methods")
 
 
 @dataclass(frozen=True)
@@ -122,13 +122,23 @@ class Method:
     kernel: str = "none"          # mEstimator on loop closures (noise.KERNELS)
     constant: float | None = None  # kernel constant in whitened units (None: noise.KERNEL_DEFAULTS)
     gnc: str | None = None        # "TLS" | "GM": GncLMOptimizer, odometry + prior as known inliers
-    screened: bool = False        # our method: support pre-screen → robust stage → gated L2 refinement
+    screened: bool = False        # support pre-screen → robust stage → gated L2 refinement
+    verified: bool = False        # our method: folded chains, χ² gates, group check (study.verify)
+    auto_threshold: bool = False  # GNC: inlier threshold from the graph's own residuals (gnc-tls-auto)
 
 
 def parse_method(text: str) -> Method:
     """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``,
     ``screened-gnc-tls`` (GNC-TLS as the first robust stage), …"""
     name, _, const = text.strip().lower().partition(":")
+    if name in ("gnc-tls-auto", "gnc-gm-auto"):
+        if const:
+            raise ValueError(f"method {text!r}: the automatic threshold takes no constant")
+        return Method(text.strip(), gnc=GNC_LOSSES[name[:-5]], auto_threshold=True)
+    if name == "verified":
+        if const:
+            raise ValueError(f"method {text!r}: 'verified' takes no constant")
+        return Method(text.strip(), kernel="cauchy", verified=True)
     constant = None
     if const:
         try:
@@ -272,12 +282,27 @@ def solve(graph, method: Method, initial=None, lm=None, screen: ScreenConfig = S
     lc_index = np.nonzero(~bank.odometry)[0]
     odo_index = np.nonzero(bank.odometry)[0]
     values = to_values(ids, p0)
-    if method.screened:
+    if method.verified:
+        from .verify import normalised_chi2, verified_solve
+
+        v = verified_solve(graph, ids, p0, lc_index)
+        scr = _screened(bank, Method("screened", kernel="geman_mcclure", screened=True), ids, p0, values,
+                        lc_index, odo_index, lm, screen)
+        candidates = [(scr[0], scr[2]), (v.poses, v.accepted), (v.robust_poses, v.robust_accepted)]
+        score = [normalised_chi2(graph, ids, c[0], c[1], lc_index) for c in candidates]
+        poses, accepted = candidates[int(np.argmin(score))]
+        iterations = scr[1] + v.iterations
+    elif method.screened:
         poses, iterations, accepted = _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, screen)
     elif method.gnc:
         fg, lc_factors = bank.factor_graph(ids[0], p0[0])
         known = np.setdiff1d(np.arange(fg.size()), lc_factors)
-        result, w = _gnc(fg, values, method.gnc, known, method.constant, lm)
+        threshold = method.constant
+        if method.auto_threshold:
+            from .verify import auto_inlier_threshold
+
+            threshold = auto_inlier_threshold(graph, ids, p0, lc_index)
+        result, w = _gnc(fg, values, method.gnc, known, threshold, lm)
         poses = values_to_array(result)
         weight = w[lc_factors]
         iterations = -1  # GncLMOptimizer does not expose its iteration count
@@ -286,7 +311,7 @@ def solve(graph, method: Method, initial=None, lm=None, screen: ScreenConfig = S
         result, iterations = _lm(fg, values, lm)
         poses = values_to_array(result)
     r2 = whitened_residual2(graph, ids, poses, lc_index)
-    if method.screened:
+    if method.screened or method.verified:
         weight = accepted.astype(float)
     elif not method.gnc:
         weight = _kernel_weight(method.kernel, method.constant, r2)
