@@ -138,20 +138,26 @@ def radish_table(entry: dict) -> str:
     return (_table(header, rows) + "\n\nPublished figures the last column compares with:\n\n" + pub)
 
 
-def open_loop_table(entry: dict) -> str:
+def generalization_table(entry: dict) -> str:
     r = entry["results"]
-    s, lg = r["short_keyframes"], r["long_keyframes"]
-    rows = [[row["log"], _f(row["ate_short_m"], 3), _f(row["ate_long_m"], 3),
-             _f(row["ate_long_m"] / row["ate_short_m"], 2), _f(row["rpe_short_m"], 4), _f(row["rpe_long_m"], 4),
-             _f(row["rpe_long_m"] / row["rpe_short_m"], 2)] for row in r["rows"]]
-    ate = [row["ate_long_m"] / row["ate_short_m"] for row in r["rows"]]
-    rpe = [row["rpe_long_m"] / row["rpe_short_m"] for row in r["rows"]]
-    rows.append(["**median ratio**", "", "", f"**{_median(ate):.2f}**", "", "", f"**{_median(rpe):.2f}**"])
-    return (f"Loop closures off; the local map is the last {s} keyframes (baseline) or {lg} (the default for "
-            f"odometry-only runs). The long map is better on {sum(x < 1 for x in ate)} of {len(ate)} logs by "
-            f"ATE and {sum(x < 1 for x in rpe)} by RPE over {r['rpe_span_scans']} scans.\n\n"
-            + _table(["log", f"ATE, {s} keyframes (m)", f"ATE, {lg} (m)", "ratio", f"RPE, {s} keyframes (m)",
-                      f"RPE, {lg} (m)", "ratio"], rows))
+    rows = []
+    for row in r["rows"]:
+        ratio = row["error"] / row["odom_error"] if row["odom_error"] else None
+        rows.append([row["log"], "on" if row["loops"] else "off", row["metric"], _f(row["error"], 4),
+                     _f(row["odom_error"], 4), _f(ratio, 2), str(row["events"]), str(row["ref_events"]),
+                     str(row["unsupported_jumps"]), _f(row["cpu_s"], 0)])
+    summary = []
+    for loops in (True, False):
+        sel = [row for row in r["rows"] if row["loops"] == loops]
+        if sel:
+            summary.append(f"loop closures {'on' if loops else 'off'}: {sum(x['events'] for x in sel)} catastrophic "
+                           f"events on {sum(x['events'] > 0 for x in sel)} of {len(sel)} logs")
+    return ("Catastrophic event: a heading change of more than 10° or a position change of more than 1 m within "
+            "5 s that the reference does not have (\"ref's\": where estimate and odometry agree against the "
+            "reference). Map agreement is higher-is-better; the other errors lower-is-better. "
+            + "; ".join(summary) + ".\n\n"
+            + _table(["log", "loops", "metric", "pipeline", "odometry", "ratio", "events", "ref's",
+                      "unsupported jumps", "CPU s"], rows))
 
 
 def kernels_table(entry: dict) -> str:
@@ -212,7 +218,7 @@ def calibrate_table(entry: dict) -> str:
                       "local minima", "window (s)", "wall (s)"], rows))
 
 
-TABLES = {"demo": demo_table, "radish": radish_table, "open_loop": open_loop_table, "kernels": kernels_table,
+TABLES = {"demo": demo_table, "radish": radish_table, "generalization": generalization_table, "kernels": kernels_table,
           "reading": reading_table, "calibrate": calibrate_table}
 
 
@@ -249,14 +255,16 @@ def headline(results: dict[str, dict]) -> str:
                 result += "; " + " / ".join(f"{row['duration_s'] / row['cpu_s']:.0f}×" for row in got) + \
                     " faster than real time on one core"
             rows.append([what.format(logs=", ".join(row["log"] for row in got)), result, _command(e, "radish")])
-    if "open_loop" in results:
-        e = results["open_loop"]
-        r = e["results"]
-        ate = [row["ate_long_m"] / row["ate_short_m"] for row in r["rows"]]
-        rows.append([f"odometry-only on {len(ate)} other buildings: ATE with the {r['long_keyframes']}-keyframe "
-                     f"vs the {r['short_keyframes']}-keyframe local map",
-                     f"better on {sum(x < 1 for x in ate)} of {len(ate)}; median ratio {_median(ate):.2f}",
-                     _command(e, "open_loop")])
+    if "generalization" in results:
+        e = results["generalization"]
+        rr = e["results"]["rows"]
+        on = [x for x in rr if x["loops"]]
+        off = [x for x in rr if not x["loops"]]
+        rows.append([f"generalization: {len(on)} logs (Freiburg bags, SLAM-corrected logs with simulated odometry, "
+                     f"crowd worlds, CMU Wean, a ROS 2 Neato bag), loops on / off: catastrophic events",
+                     f"{sum(x['events'] for x in on)} / {sum(x['events'] for x in off)} events on "
+                     f"{sum(x['events'] > 0 for x in on)} / {sum(x['events'] > 0 for x in off)} logs",
+                     _command(e, "generalization")])
     if "kernels" in results and "m3500" in results["kernels"]["results"]:
         e = results["kernels"]
         m = e["results"]["m3500"]

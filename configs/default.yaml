@@ -37,6 +37,11 @@ edge_policy:
   low_inlier_action: drop
   inflate_factor: 100.0
   degenerate_sigma: 1.0
+motion_prior:
+  enabled: true
+  gate_probability: 0.999
+  override_inlier_ratio: 0.8
+  ambiguity_margin: 0.05
 loop_closure:
   enabled: true
   search_radius: 4.0

@@ -207,6 +207,7 @@ from .backend.loop_closure import LoopClosureConfig  # noqa: E402
 from .backend.odometry import OdometryConfig  # noqa: E402
 from .backend.optimize import BackendConfig  # noqa: E402
 from .frontend.config import MatchConfig  # noqa: E402
+from .tracking.decision import MotionPriorConfig  # noqa: E402
 from .tracking.keyframes import KeyframeConfig  # noqa: E402
 from .tracking.preprocess import PreprocessConfig  # noqa: E402
 from .tracking.submap import SubmapConfig  # noqa: E402
@@ -260,6 +261,8 @@ class PipelineConfig:
     matcher: MatchConfig = _section(MatchConfig, "scan matcher (front end)")
     odometry: OdometryConfig = _section(OdometryConfig, "wheel-odometry factors")
     edge_policy: EdgePolicyConfig = _section(EdgePolicyConfig, "edge policy")
+    motion_prior: MotionPriorConfig = _section(MotionPriorConfig, "choosing among candidate alignments with the "
+                                                                  "odometry's prediction")
     loop_closure: LoopClosureConfig = _section(LoopClosureConfig, "loop closures")
     backend: BackendConfig = _section(BackendConfig, "optimiser and kernel")
     output: OutputConfig = _section(OutputConfig, "output files")

@@ -80,6 +80,18 @@ class TornReport:
 
 
 @dataclass(frozen=True)
+class JumpReport:
+    """A keyframe step of the optimum that neither its odometry edge nor a match edge supports
+    (backend.chain_check.UnsupportedJump)."""
+    keyframes: tuple
+    stamp: float
+    odometry_chi2: float
+    match_chi2: float | None
+    translation_m: float
+    rotation_deg: float
+
+
+@dataclass(frozen=True)
 class RunReport:
     log: str
     scans: int
@@ -92,6 +104,8 @@ class RunReport:
     loop_closures: LoopClosureReport
     backend: BackendReport
     torn_intervals: tuple  # of TornReport
+    unsupported_jumps: tuple  # of JumpReport
+    motion_prior: dict  # tracking.decision.Choice.reason → how many scans were decided so
     timings_s: dict  # stage → seconds
     config: dict  # the run's config as plain data
     skipped_malformed: int = 0  # records the reader skipped under --skip-bad
@@ -131,6 +145,7 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict) 
     loops = closer.kept()
     res = solution.result
     torn = closer.torn(solution.poses)
+    jumps = _unsupported_jumps(g, solution.poses, config)
     seconds = dict(timings, read=timings["read"] + st.read_s, matching=timings["matching"] + st.matching_s,
                    optimization=timings["optimization"] + ls.optimization_s)
     return RunReport(
@@ -151,5 +166,16 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict) 
         # see backend/consistency.py: where conflicting loop closures made the trajectory jump
         torn_intervals=tuple(TornReport((t.i, t.j), kfs[t.j].stamp, t.chi2, round(t.translation_m, 4),
                                         round(t.rotation_deg, 3)) for t in torn),
+        unsupported_jumps=tuple(JumpReport((u.i, u.j), kfs[u.j].stamp, u.odometry_chi2, u.match_chi2,
+                                           round(u.translation_m, 4), round(u.rotation_deg, 3)) for u in jumps),
+        motion_prior=dict(sorted(st.prior_choices.items())),
         timings_s={k: round(v, 4) for k, v in seconds.items()},
         config=to_dict(config))
+
+
+def _unsupported_jumps(graph, poses, config):
+    """Keyframe steps of the optimum nothing supports (see backend/chain_check.py), at the loop-closure gate."""
+    from .backend.chain_check import unsupported_jumps
+    from .backend.loop_closure import gate_threshold
+
+    return unsupported_jumps(graph, sorted(graph.nodes), poses, gate_threshold(config.loop_closure))

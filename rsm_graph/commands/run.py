@@ -64,13 +64,18 @@ def main(args) -> int:
           f"{kfm.dropped}, inflated {kfm.inflated}, degenerate {kfm.degenerate}; loop closures "
           f"tried {lc.tried}, accepted {lc.accepted}, kept {lc.kept} (removed: {lc.removed_conflicting} "
           f"contradicting each other, {lc.removed_after_optimization} after the optimisation); "
-          f"{r.timings_s['total']:.1f} s", file=sys.stdout)
+          f"{len(r.unsupported_jumps)} unsupported jump(s); {r.timings_s['total']:.1f} s", file=sys.stdout)
     torn = r.torn_intervals
     if torn:
         worst = max(torn, key=lambda t: t.translation_m)
         print(f"warning: the optimum departs from both the scan match and the odometry at {len(torn)} keyframe "
               f"interval(s) (conflicting loop closures; largest {worst.translation_m:.2f} m at stamp "
               f"{worst.stamp:.3f}); report.json lists them under torn_intervals", file=sys.stderr)
+    if r.unsupported_jumps:
+        worst = max(r.unsupported_jumps, key=lambda t: t.translation_m + t.rotation_deg / 10)
+        print(f"warning: {len(r.unsupported_jumps)} jump(s) of the trajectory that neither the odometry nor a scan "
+              f"match supports (largest {worst.translation_m:.2f} m / {worst.rotation_deg:.1f}° at stamp "
+              f"{worst.stamp:.3f}); report.json lists them under unsupported_jumps", file=sys.stderr)
     if r.backend.fallback:
         print(f"warning: {r.backend.fallback}", file=sys.stderr)
     note = skipped_note(reader)

@@ -69,6 +69,30 @@ class MotionPrior:
             out.append(rel_odom)
         return out or [self.last_rel]
 
+    def odometry_prediction(self, stamp, odom, rel_odom, guesses, keyframe_poses, config):
+        """The odometry's prediction of kf_T_scan and its covariance (the motion prior of
+        :mod:`.decision`), or (None, None) where there is no odometry, or where scans are less than a second
+        apart and the odometry step contradicts the constant-velocity prediction of the same interval
+        (odometry that froze and then caught up in one step is no prior to hold the scans to)."""
+        from ..backend import odometry
+        from .decision import odometry_plausible
+
+        recent = self.recent_poses(keyframe_poses)
+        if odom is not None and self.prev_odom is not None and recent and recent[-1][1] is not None:
+            step = se2.between(self.prev_odom, odom)
+            cov = odometry.covariance(step, config.odometry)
+            if len(recent) == 2 and recent[0][1] is not None:
+                (t0, p0), (t1, p1) = recent
+                if 0 < t1 - t0 < 1.0 and 0 < stamp - t1 < 1.0:
+                    cv = se2.exp(min((stamp - t1) / (t1 - t0), 3.0) * se2.log(se2.between(p0, p1)))
+                    if not odometry_plausible(step, cov, cv, odometry.covariance(cv, config.odometry),
+                                              config.motion_prior):
+                        return None, None
+            return guesses[0], cov
+        if rel_odom is not None:
+            return rel_odom, odometry.covariance(rel_odom, config.odometry)
+        return None, None
+
 
 def fuse(match_rel, match_cov, odom_rel, odom_cov, gate: float = chi2.quantile(0.999)) -> np.ndarray:
     """Information-weighted combination of a non-keyframe's match and its odometry (both kf_T_scan).

@@ -10,7 +10,7 @@ memory the front end has: every match against a short map adds its small error t
 keyframe matched against the last tens of keyframes (metres of path) is placed relative to points that stay
 put while the robot turns on the spot, drives back and forth or crosses a room. With loop closures on, such
 a long map would blur the sequential edges, and a chain that is stiffer than its loops lets conflicting
-loop closures tear an interval instead (benchmarks/open_loop.py and benchmarks/radish.py measure both).
+loop closures tear an interval instead (benchmarks/generalization.py and benchmarks/radish.py measure both).
 """
 from __future__ import annotations
 

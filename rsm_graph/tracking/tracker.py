@@ -17,6 +17,7 @@ from .. import se2
 from ..backend import edge_policy, odometry
 from ..graph import PoseGraph
 from .keyframes import is_keyframe
+from .decision import Candidate, choose
 from .motion import MotionPrior, fuse
 from .preprocess import scan_points, voxel_downsample
 from .submap import merge
@@ -39,6 +40,7 @@ class TrackingStats:
     inlier_ratios: list = field(default_factory=list)
     condition_numbers: list = field(default_factory=list)
     skipped_scans: int = 0  # too few points to match
+    prior_choices: dict = field(default_factory=dict)  # tracking.decision.Choice.reason → count
     read_s: float = 0.0
     matching_s: float = 0.0
 
@@ -88,7 +90,10 @@ class Tracker:
         want_kf = is_keyframe(guesses[0], scan.stamp - last.stamp, self.cfg.keyframes)
         match, decision, rel = None, None, None
         if usable and (want_kf or self.cfg.nonkeyframes == "match" or rel_odom is None):
-            match, decision = best_match(guesses, lambda guess: self._match(pts, guess), self.cfg)
+            prior, prior_cov = self.motion.odometry_prediction(scan.stamp, odom, rel_odom, guesses, self.poses,
+                                                               self.cfg)
+            match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, **kw), self.cfg,
+                                         prior, prior_cov, self.stats.prior_choices)
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -117,10 +122,11 @@ class Tracker:
         velocity = self.motion.velocity(float(scan.stamp), odom, last_stamp, self.poses) if duration > 0 else None
         return voxel_downsample(scan_points(scan, self.cfg.preprocess, velocity, duration), self.cfg.preprocess.voxel)
 
-    def _match(self, pts, guess):
+    def _match(self, pts, guess, initial_search=None):
         from ..frontend.matcher import match_scans
 
-        res = match_scans(pts, self.target, initial_guess=guess, config=self.cfg.matcher)
+        res = match_scans(pts, self.target, initial_guess=guess, config=self.cfg.matcher,
+                          initial_search=initial_search)
         self.stats.inlier_ratios.append(float(res.inlier_ratio))
         self.stats.condition_numbers.append(float(res.condition_number))
         return res
@@ -175,18 +181,23 @@ class Tracker:
         return self.scans.poses(self.keyframes, kf_poses)
 
 
-def best_match(guesses, match, config):
-    """(MatchResult, EdgeDecision) of the best match among those started from ``guesses`` (best first):
-    ``match(guess)`` matches the scan from one guess, ``config`` is the PipelineConfig (matcher, edge policy).
+def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict | None = None):
+    """(MatchResult, EdgeDecision) of the match taken among those started from ``guesses`` (best first):
+    ``match(guess, initial_search=None)`` matches the scan from one guess, ``config`` is the PipelineConfig
+    (matcher, edge policy, motion prior), ``prior`` / ``prior_cov`` the odometry's prediction of kf_T_scan
+    and its covariance (None: no prior), ``choices`` counts the decisions by reason.
 
-    The scan is matched from the first guess, and from each other guess that could lead elsewhere; the
-    kept match with the highest inlier ratio wins. A later guess is skipped when the best match so far is
-    good (kept, inlier ratio at least ``auto_min_inlier_ratio``) and lies within ``auto_max_correction`` of
-    it: matching from there would end in the same place. A guess farther off is a second hypothesis and is
-    matched too: when the wheel odometry jumps, a match from its guess can find a wrong alignment with a
-    passable inlier ratio, while the constant-velocity guess leads to the right one.
+    The scan is matched from the first guess, and from each other guess that could lead elsewhere. A later
+    guess is skipped when the best match so far is good (kept, inlier ratio at least
+    ``auto_min_inlier_ratio``) and lies within ``auto_max_correction`` of it: matching from there would end
+    in the same place. A guess farther off is a second hypothesis and is matched too. Of the candidates,
+    :func:`~rsm_graph.tracking.decision.choose` takes the one the scans' evidence and the motion prior
+    support together; when every candidate contradicts the prior, the matcher also refines locally from the
+    prior itself (a second optimum there makes the scans ambiguous). When the prior stands against every
+    candidate, the best match is returned with a "drop" decision: no match edge, the odometry increment
+    stands.
     """
-    best = None
+    best, tried = None, []
     max_xy, max_theta = config.matcher.auto_max_correction
     for n, guess in enumerate(guesses):
         if n and any(np.allclose(guess, g, atol=1e-3) for g in guesses[:n]):
@@ -197,9 +208,30 @@ def best_match(guesses, match, config):
             if np.hypot(d[0], d[1]) <= max_xy and abs(d[2]) <= max_theta:
                 continue
         m = match(guess)
-        decision = edge_policy.decide(m.pose, m.covariance, m.inlier_ratio, m.degenerate,
-                                      m.weak_direction, m.converged, config.edge_policy)
+        decision = _decide(m, config)
+        tried.append((m, decision))
         if best is None or (decision.action != "drop" and
                             (best[1].action == "drop" or m.inlier_ratio > best[0].inlier_ratio)):
             best = (m, decision)
-    return best
+    choice = _choose(tried, prior, prior_cov, config)
+    if prior is not None and choice.reason in ("overruled", "prior"):
+        m = match(prior, initial_search="never")
+        tried.append((m, _decide(m, config)))
+        choice = _choose(tried, prior, prior_cov, config)
+    if choices is not None:
+        choices[choice.reason] = choices.get(choice.reason, 0) + 1
+    if choice.index is None:
+        if choice.reason == "prior":  # every match contradicts the odometry, none clearly: no match edge
+            return best[0], edge_policy.EdgeDecision("drop", None, "contradicts the motion prior")
+        return best
+    return tried[choice.index]
+
+
+def _decide(m, config):
+    return edge_policy.decide(m.pose, m.covariance, m.inlier_ratio, m.degenerate, m.weak_direction, m.converged,
+                              config.edge_policy)
+
+
+def _choose(tried, prior, prior_cov, config):
+    return choose([Candidate(m.pose, d.covariance if d.action != "drop" else None, float(m.inlier_ratio))
+                   for m, d in tried], prior, prior_cov, config.motion_prior, config.matcher.auto_max_correction)

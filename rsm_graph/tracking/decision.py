@@ -1,0 +1,125 @@
+"""Choosing among candidate alignments with the scans' evidence *and* the motion prior.
+
+The tracker matches each scan from several initial guesses (odometry, constant velocity, ...) and gets one
+candidate alignment per guess. The best inlier ratio alone is no rule: a large body passing close beside
+the robot can fill its view and give a wrong alignment the better ratio, metres away from where wheel
+odometry, right at that moment, says the robot is. The rule here weighs both:
+
+* the **motion prior** is the odometry's prediction p with covariance Σ_o (the odometry noise model of
+  :mod:`rsm_graph.backend.odometry` for the increment since the previous scan); where scans are less
+  than a second apart, the odometry increment must itself agree with the constant-velocity prediction
+  (:func:`odometry_plausible`), else it is no prior (frozen-then-jumping wheel odometry);
+* a candidate m with covariance C (the matcher's, as the edge policy passes it on) is **consistent** with
+  the prior when its innovation ν = Log(p⁻¹ m) passes the χ² gate νᵀ(Σ_o + C)⁻¹ν ≤ χ²₃(P);
+* the best consistent candidate (highest inlier ratio) is taken, unless an inconsistent candidate has
+  **strong, unambiguous** scan evidence: an inlier ratio of at least ``override_inlier_ratio``, better
+  than every consistent one by more than ``ambiguity_margin``, and no second local optimum elsewhere
+  (another candidate farther than the matcher's ``auto_max_correction``) within ``ambiguity_margin`` of
+  its ratio. That is the case of an
+  odometry glitch (mit-csail's 70° jump at 337.8 s): the scans overrule the odometry;
+* when no candidate is consistent and none is strong and unambiguous, **no** match is taken: the
+  odometry increment stands (an odometry edge, not a jump).
+
+Without odometry there is no prior and the best inlier ratio wins, as before.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import se2
+
+
+@dataclass(frozen=True)
+class MotionPriorConfig:
+    enabled: bool = field(default=True, metadata=dict(
+        help="weigh every candidate alignment against the odometry's prediction (off: the best inlier "
+             "ratio wins)"))
+    gate_probability: float = field(default=0.999, metadata=dict(
+        min=0.5, max=0.999999, help="χ² (3 dof) probability of the gate on a candidate's innovation"))
+    override_inlier_ratio: float = field(default=0.8, metadata=dict(
+        min=0.0, max=1.0, help="inlier ratio a match contradicting the odometry needs to overrule it"))
+    ambiguity_margin: float = field(default=0.05, metadata=dict(
+        min=0.0, max=1.0, help="a second optimum within this inlier ratio of the best makes the scans "
+                               "ambiguous"))
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    pose: np.ndarray        # kf_T_scan (x, y, θ)
+    covariance: np.ndarray | None  # the edge policy's covariance; None when the policy dropped the match
+    inlier_ratio: float
+
+    @property
+    def kept(self) -> bool:
+        return self.covariance is not None
+
+
+@dataclass(frozen=True)
+class Choice:
+    index: int | None   # the candidate taken; None: none (the odometry increment stands)
+    reason: str         # no prior | consistent | overruled | prior | none kept
+    chi2: float         # the taken (or, for "prior", the best) candidate's innovation χ²
+
+
+def gate(probability: float) -> float:
+    """The χ²(3) gate at ``probability``."""
+    from .. import chi2
+
+    return chi2.upper_quantile(1.0 - probability, 3)
+
+
+def innovation_chi2(pose, covariance, prior, prior_covariance) -> float:
+    """νᵀ(Σ_o + C)⁻¹ν with ν = Log(prior⁻¹ ∘ pose)."""
+    nu = se2.log(se2.between(np.asarray(prior, float), np.asarray(pose, float)))
+    s = np.asarray(covariance, float) + np.asarray(prior_covariance, float)
+    try:
+        return float(nu @ np.linalg.solve(s, nu))
+    except np.linalg.LinAlgError:
+        return float("inf")
+
+
+def odometry_plausible(step, step_covariance, cv_step, cv_covariance, config: MotionPriorConfig = MotionPriorConfig()) -> bool:
+    """Whether the odometry increment since the previous scan agrees with the constant-velocity prediction
+    of the same interval (both under the odometry noise model) within the χ² gate. Wheel odometry that
+    freezes and then catches up in one step, or jumps by tens of degrees between two scans 0.2 s apart,
+    fails it: such a step is no prior to hold the scans to."""
+    return innovation_chi2(step, step_covariance, cv_step, cv_covariance) <= gate(config.gate_probability)
+
+
+def _separate(a: Candidate, b: Candidate, same_place) -> bool:
+    """Whether two candidates are different optima: farther apart than ``same_place`` (metres, radians),
+    the distance within which the matcher ends in the same place (``matcher.auto_max_correction``). Their
+    covariances are no measure of that: two matches 1° apart may each be confident to 0.1°."""
+    d = se2.between(a.pose, b.pose)
+    return bool(np.hypot(d[0], d[1]) > same_place[0] or abs(d[2]) > same_place[1])
+
+
+def choose(candidates, prior=None, prior_covariance=None,
+           config: MotionPriorConfig = MotionPriorConfig(), same_place=(0.3, 0.1)) -> Choice:
+    """Which candidate alignment to take (see the module docstring); ``same_place`` (metres, radians):
+    candidates closer than that are one optimum."""
+    kept = [k for k, c in enumerate(candidates) if c.kept]
+    if not kept:
+        return Choice(None, "none kept", float("nan"))
+    best = max(kept, key=lambda k: candidates[k].inlier_ratio)
+    if prior is None or prior_covariance is None or not config.enabled:
+        return Choice(best, "no prior", float("nan"))
+    thr = gate(config.gate_probability)
+    chi2 = {k: innovation_chi2(candidates[k].pose, candidates[k].covariance, prior, prior_covariance) for k in kept}
+    consistent = [k for k in kept if chi2[k] <= thr]
+    if best in consistent:
+        return Choice(best, "consistent", chi2[best])
+    b = candidates[best]
+    strong = b.inlier_ratio >= config.override_inlier_ratio
+    clear = all(b.inlier_ratio - candidates[k].inlier_ratio > config.ambiguity_margin for k in consistent)
+    rivals = [k for k in kept if k != best and k not in consistent and
+              candidates[k].inlier_ratio >= b.inlier_ratio - config.ambiguity_margin and
+              _separate(b, candidates[k], same_place)]
+    if strong and clear and not rivals:
+        return Choice(best, "overruled", chi2[best])
+    if consistent:
+        a = max(consistent, key=lambda k: candidates[k].inlier_ratio)
+        return Choice(a, "consistent", chi2[a])
+    return Choice(None, "prior", chi2[best])
