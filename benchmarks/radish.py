@@ -114,9 +114,9 @@ def main(argv=None) -> int:
                   f"{'' if e.n_missing == 0 else f'  ({e.n_missing} relations missing)'}", flush=True)
             rows.append(dict(log=name, variant=label, trans_mean_m=e.trans_mean, trans_std_m=e.trans_std,
                              rot_mean_deg=e.rot_mean_deg, rot_std_deg=e.rot_std_deg,
-                             relations_missing=e.n_missing, loop_closures=res.report["loop_closures"]["kept"],
+                             relations_missing=e.n_missing, loop_closures=res.report.loop_closures.kept,
                              wall_s=wall, cpu_s=cpu, duration_s=dur, torn=len(torn),
-                             torn_max_m=max((t["translation_m"] for t in torn), default=0.0)))
+                             torn_max_m=max((t.translation_m for t in torn), default=0.0)))
     if args.json:
         published = {k: {"raw_odometry_m": po[0], "raw_odometry_deg": po[1], "kummerle_scan_matching_m": kum,
                          "cartographer_m": carto[0], "cartographer_deg": carto[1]}
