@@ -207,6 +207,7 @@ from .backend.loop_closure import LoopClosureConfig  # noqa: E402
 from .backend.odometry import OdometryConfig  # noqa: E402
 from .backend.optimize import BackendConfig  # noqa: E402
 from .frontend.config import MatchConfig  # noqa: E402
+from .tracking.dynamics import DynamicsConfig  # noqa: E402
 from .tracking.keyframes import KeyframeConfig  # noqa: E402
 from .tracking.preprocess import PreprocessConfig  # noqa: E402
 from .tracking.submap import SubmapConfig  # noqa: E402
@@ -258,6 +259,7 @@ class PipelineConfig:
         help="match: every scan is matched to the keyframe submap; interpolate: non-keyframe poses come from "
              "odometry between the optimised keyframes (faster, less accurate)"))
     matcher: MatchConfig = _section(MatchConfig, "scan matcher (front end)")
+    dynamics: DynamicsConfig = _section(DynamicsConfig, "moving objects: persistence labels, prior weights, static map")
     odometry: OdometryConfig = _section(OdometryConfig, "wheel-odometry factors")
     edge_policy: EdgePolicyConfig = _section(EdgePolicyConfig, "edge policy")
     loop_closure: LoopClosureConfig = _section(LoopClosureConfig, "loop closures")

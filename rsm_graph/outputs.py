@@ -1,5 +1,5 @@
-"""The output folder of a run: trajectory.tum, keyframes.tum, graph.g2o, map.pgm/.yaml, trajectory.png,
-report.json — assembled in a temporary folder that replaces the target only when everything is written."""
+"""The output folder of a run: trajectory.tum, keyframes.tum, graph.g2o, labels.npz (dynamic beams, see
+:mod:`.io.labels`), map.pgm/.yaml, trajectory.png, report.json — assembled in a temporary folder that replaces the target only when everything is written."""
 from __future__ import annotations
 
 import dataclasses
@@ -37,6 +37,11 @@ def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
         write_tum(tmp / "trajectory.tum", result.stamps, result.poses)
         write_tum(tmp / "keyframes.tum", result.keyframe_stamps, result.keyframe_poses)
         write_g2o(tmp / "graph.g2o", graph_for_g2o(result))
+        if result.labels is not None:
+            from .atomic import write_bytes
+            from .io.labels import labels_bytes
+
+            write_bytes(tmp / "labels.npz", labels_bytes(result.stamps, result.labels))
         out = result.config.output
         grid = None
         if out.map or out.png:
@@ -84,7 +89,11 @@ def _grid(result):
 
     # keyframe poses are laser poses: the grid must not apply the laser offset again
     scans = list(result.keyframe_scans)
+    masks = None
+    if result.labels is not None and result.config.dynamics.static_map:
+        # dynamic returns mark nothing occupied (their rays still clear what they cross)
+        masks = [~result.labels[i] for i in result.keyframe_indices]
     plan = plan_grid(result.keyframe_poses, scans, resolution=result.config.output.map_resolution, frame="laser")
     grid = build_grid(result.keyframe_poses, scans, resolution=plan.resolution, frame="laser",
-                      max_range=plan.max_range)
+                      max_range=plan.max_range, hit_masks=masks)
     return grid, plan.note

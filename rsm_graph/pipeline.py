@@ -10,6 +10,7 @@ tracks, :class:`.backend.loop_closer.LoopCloser` closes loops and solves the gra
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Iterable
 
@@ -19,6 +20,7 @@ from .backend.loop_closer import LoopCloser
 from .config import PipelineConfig, load_config  # noqa: F401  (load_config: part of the public API)
 from .errors import RsmError
 from .result import RunResult, build_report
+from .tracking.dynamics import counts, label_scans
 from .tracking.tracker import Tracker
 
 
@@ -47,7 +49,10 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
     t_start = time.perf_counter()
     tracker = Tracker(config)
     closer = loop_closer(tracker, config)
+    kept = []  # every scan, for the dynamic labels
     for scan in _timed(scans, timings):
+        if config.dynamics.labels:
+            kept.append(scan)
         keyframe = tracker.add_scan(scan)
         if keyframe is not None and closer.due(keyframe):
             t0 = time.perf_counter()
@@ -67,12 +72,20 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
     t0 = time.perf_counter()
     poses = tracker.scan_poses(solution.poses)
     timings["poses"] = time.perf_counter() - t0
+    labels = None
+    if config.dynamics.labels:
+        t0 = time.perf_counter()
+        d = config.dynamics
+        labels = tuple(label_scans(kept, poses, config.matcher.persistence, d.window, d.stride))
+        timings["labels"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     report = build_report(tracker, closer, solution, config, source, timings)
+    if labels is not None:
+        report = dataclasses.replace(report, dynamic_labels=counts(kept, labels))
     kfs = tracker.keyframes
     return RunResult(np.array(tracker.scans.stamps), poses, np.array([kf.stamp for kf in kfs]), solution.poses,
                      np.array([kf.scan_index for kf in kfs]), tracker.graph, report, closer.kept(),
-                     tuple(kf.scan for kf in kfs), config)
+                     tuple(kf.scan for kf in kfs), config, labels)
 
 
 def loop_closer(tracker: Tracker, config: PipelineConfig) -> LoopCloser:

@@ -98,6 +98,7 @@ class RunReport:
     skipped_examples: tuple = ()  # a few of them, "file:line: why"
     warnings: tuple = ()  # departures from the configured outputs (an adapted map, a file not written)
     missing_outputs: tuple = ()  # ({"file": name, "reason": why}, ...) optional files that could not be written
+    dynamic_labels: dict | None = None  # {"scans", "valid_beams", "dynamic_beams"} of labels.npz (None: not labelled)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -118,6 +119,7 @@ class RunResult:
     loop_closures: tuple  # ((keyframe j, keyframe i), ...) accepted and kept
     keyframe_scans: tuple  # the keyframes' Scan objects (for the occupancy map)
     config: object  # config.PipelineConfig
+    labels: tuple | None = None  # per scan a bool array over its beams: dynamic returns (None: not labelled)
 
 
 def build_report(tracker, closer, solution, config, source: str, timings: dict) -> RunReport:

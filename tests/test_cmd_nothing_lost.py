@@ -18,7 +18,7 @@ import pytest
 from rsm_graph.atomic import OUTPUT_MARKER
 from rsm_graph.cli import main
 
-RUN_OUTPUTS = {"trajectory.tum", "keyframes.tum", "graph.g2o", "map.pgm", "map.yaml", "trajectory.png",
+RUN_OUTPUTS = {"trajectory.tum", "keyframes.tum", "graph.g2o", "map.pgm", "map.yaml", "trajectory.png", "labels.npz",
                "report.json"}
 
 

@@ -7,7 +7,8 @@ HELP = "run the SLAM pipeline on a log (CARMEN / ROS bag): trajectory, graph, ma
 DESCRIPTION = (
     "Match every scan against a local submap (odometry as the guess), build a GTSAM pose graph of the "
     "keyframes with robust scan-match, odometry and loop-closure edges, optimise it, and write "
-    "trajectory.tum (every scan), keyframes.tum, graph.g2o, map.pgm/map.yaml, trajectory.png and "
+    "trajectory.tum (every scan), keyframes.tum, graph.g2o, labels.npz (per-beam dynamic labels), "
+    "map.pgm/map.yaml (static returns), trajectory.png and "
     "report.json to the output folder. The folder appears complete or not at all.")
 
 

@@ -69,15 +69,17 @@ class OccupancyGrid:
         return x0, x0 + w * self.resolution, y0, y0 + h * self.resolution
 
 
-def _ray_ends(poses, scans, frame, beam_step, max_range, no_return_free):
+def _ray_ends(poses, scans, frame, beam_step, max_range, no_return_free, hit_masks=None):
     """Per used scan: laser origin (2,), end points (k, 2), hit flags (k,)."""
     out = []
-    for pose, scan in zip(poses, scans):
+    for n, (pose, scan) in enumerate(zip(poses, scans)):
         laser = compose(pose, from_pose2(scan.laser_offset)) if frame == "base" else np.asarray(pose, float)
         r = scan.ranges[::beam_step]
         a = scan.angles[::beam_step]
         valid = scan.valid[::beam_step]
         hit = valid.copy()
+        if hit_masks is not None and hit_masks[n] is not None:
+            hit &= np.asarray(hit_masks[n], bool)[::beam_step]
         rr = np.where(valid, r, max_range if (no_return_free and max_range) else 0.0)
         if max_range is not None:
             hit &= r <= max_range
@@ -92,11 +94,13 @@ def _ray_ends(poses, scans, frame, beam_step, max_range, no_return_free):
 def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "base", scan_step: int = 1,
                beam_step: int = 1, max_range: float | None = None, no_return_free: bool = False,
                margin: float = 1.0, l_occ: float = L_OCC, l_free: float = L_FREE,
-               clamp: float = L_CLAMP, max_cells: int = 64_000_000) -> OccupancyGrid:
+               clamp: float = L_CLAMP, max_cells: int = 64_000_000, hit_masks=None) -> OccupancyGrid:
     """Occupancy grid of ``scans`` seen from ``poses`` ((N, 3) x, y, θ; one per scan).
 
     ``frame='base'``: poses are robot poses and each scan's ``laser_offset`` is applied; ``'laser'``:
     poses are already laser poses. ``max_range`` clips beams (the part beyond is neither free nor a hit).
+    ``hit_masks``: per scan None or a bool array over its beams; a valid beam masked False (a moving
+    body's return) still clears the cells its ray crosses but marks no cell occupied.
     """
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     if len(poses) != len(scans):
@@ -105,7 +109,13 @@ def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "b
         raise ValueError(f"build_grid: frame must be 'base' or 'laser', not {frame!r}")
     if not resolution > 0 or scan_step < 1 or beam_step < 1:
         raise ValueError("build_grid: resolution must be > 0 and the steps >= 1")
-    rays = _ray_ends(poses[::scan_step], list(scans)[::scan_step], frame, beam_step, max_range, no_return_free)
+    if hit_masks is not None:
+        hit_masks = list(hit_masks)
+        if len(hit_masks) != len(scans):
+            raise ValueError(f"build_grid: {len(hit_masks)} hit masks for {len(scans)} scans")
+        hit_masks = hit_masks[::scan_step]
+    rays = _ray_ends(poses[::scan_step], list(scans)[::scan_step], frame, beam_step, max_range, no_return_free,
+                     hit_masks)
     if not rays:
         raise ValueError("build_grid: no scans")
     pts = np.vstack([np.vstack([o[None, :], e]) for o, e, _h in rays])

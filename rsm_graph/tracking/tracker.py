@@ -16,6 +16,7 @@ import numpy as np
 from .. import se2
 from ..backend import edge_policy, odometry
 from ..graph import PoseGraph
+from .dynamics import OnlinePrior
 from .keyframes import is_keyframe
 from .motion import MotionPrior, fuse
 from .preprocess import scan_points, voxel_downsample
@@ -60,6 +61,7 @@ class Tracker:
         self.stats = TrackingStats()
         self.scans = ScanRecords()
         self.motion = MotionPrior()
+        self.prior = OnlinePrior(config.matcher, config.dynamics.prior_weights)
         self.target = None  # prepared local map of the newest keyframe
         self.map_keyframes = config.submap.keyframes if config.loop_closure.enabled \
             else config.submap.keyframes_without_loops
@@ -88,7 +90,8 @@ class Tracker:
         want_kf = is_keyframe(guesses[0], scan.stamp - last.stamp, self.cfg.keyframes)
         match, decision, rel = None, None, None
         if usable and (want_kf or self.cfg.nonkeyframes == "match" or rel_odom is None):
-            match, decision = best_match(guesses, lambda guess: self._match(pts, guess), self.cfg)
+            prior = self.prior.weights(pts, se2.compose(self.poses[-1], guesses[0]))
+            match, decision = best_match(guesses, lambda guess: self._match(pts, guess, prior), self.cfg)
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -98,6 +101,8 @@ class Tracker:
                 self.motion.last_rel = rel
                 want_kf = is_keyframe(rel, scan.stamp - last.stamp, self.cfg.keyframes)
         self.motion.prev_odom = odom
+        if usable:
+            self.prior.remember(pts, se2.compose(self.poses[-1], rel if rel is not None else guesses[0]))
         self.motion.remember(scan.stamp, len(self.keyframes) - 1, rel)
         self.stats.matching_s += time.perf_counter() - t0
         if want_kf and usable:
@@ -117,10 +122,10 @@ class Tracker:
         velocity = self.motion.velocity(float(scan.stamp), odom, last_stamp, self.poses) if duration > 0 else None
         return voxel_downsample(scan_points(scan, self.cfg.preprocess, velocity, duration), self.cfg.preprocess.voxel)
 
-    def _match(self, pts, guess):
+    def _match(self, pts, guess, prior=None):
         from ..frontend.matcher import match_scans
 
-        res = match_scans(pts, self.target, initial_guess=guess, config=self.cfg.matcher)
+        res = match_scans(pts, self.target, initial_guess=guess, config=self.cfg.matcher, prior_weights=prior)
         self.stats.inlier_ratios.append(float(res.inlier_ratio))
         self.stats.condition_numbers.append(float(res.condition_number))
         return res

@@ -1,0 +1,171 @@
+"""Moving objects end to end: dynamic-point labels, map ghosts and missed walls, ATE; before and after.
+
+Cases: warehouse seeds 1-5 (seed 1 is the embedded demo's world and seed) and the office world, whose
+group leaves a meeting room and walks ahead of the robot down the corridor (the office crowd case).
+Each case is simulated twice from the same seed: with movers (the log the pipeline runs on, with the
+simulator's per-beam mover labels) and without (the static world, for the map reference).
+
+For every case and configuration variant, in the same run:
+
+* labels: precision / recall of the per-beam dynamic labels against the simulator's mover labels.
+  "before" is what the front end flagged until now (``MatchResult.dynamic`` replayed on every 5th scan
+  with the persistence prior, :func:`rsm_graph.sim.evaluate.dynamic_detection`); "after" is the
+  pipeline's labels (``RunResult.labels``, what labels.npz holds) on every valid beam;
+* map: the run's map (its keyframe scans at the optimised poses, aligned to the ground truth by the
+  trajectory's SE(2) alignment) against the reference map of the static world's scans at the
+  ground-truth poses of the same keyframes. Ghost cells: occupied in the run's map, free in the
+  reference; missed walls: occupied in the reference, not occupied in the run's map. "before" maps
+  every return, "after" the static ones (the default);
+* ATE rmse (after SE(2) alignment) of the run and of the wheel odometry.
+
+Variants (``--variants``): ``default``; ``prior`` (dynamics.prior_weights: the online persistence prior in
+the matcher); ``em`` (matcher.kernel: em); ``trim`` (matcher.keep_ratio: 0.8).
+
+    .venv/bin/python benchmarks/dynamic.py                    # 60 s of each route, every variant
+    .venv/bin/python benchmarks/dynamic.py --duration 0       # the whole routes
+    .venv/bin/python benchmarks/dynamic.py --variants default --seeds 1,2 --json out.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import REPO, median  # noqa: E402
+
+sys.path.insert(0, str(REPO))
+
+VARIANTS = {"default": {}, "prior": {"dynamics": {"prior_weights": True}},
+            "em": {"matcher": {"kernel": "em"}}, "trim": {"matcher": {"keep_ratio": 0.8}}}
+
+
+def map_scores(grid, ref) -> tuple[int, int]:
+    """(ghost cells, missed-wall cells) of ``grid`` against the reference grid ``ref``, cell by cell
+    through world coordinates (the two grids have their own extents)."""
+    def lookup(g, xy):
+        rc = g.world_to_cell(xy)
+        h, w = g.shape
+        inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+        out = np.full(len(xy), -1, np.int8)
+        t = g.trinary()
+        out[inside] = t[rc[inside, 0], rc[inside, 1]]
+        return out
+
+    def centres(g, mask):
+        r, c = np.nonzero(mask)
+        return np.column_stack([g.origin[0] + (c + 0.5) * g.resolution, g.origin[1] + (r + 0.5) * g.resolution])
+
+    occ = centres(grid, grid.trinary() == 1)
+    ghosts = int(np.count_nonzero(lookup(ref, occ) == 0))
+    walls = centres(ref, ref.trinary() == 1)
+    missed = int(np.count_nonzero(lookup(grid, walls) != 1))
+    return ghosts, missed
+
+
+def run_case(name, world, seed, duration, variants) -> list[dict]:
+    from rsm_graph import se2
+    from rsm_graph.io.occupancy import build_grid
+    from rsm_graph.metrics import align_se2, ate
+    from rsm_graph.pipeline import load_config, run_scans
+    from rsm_graph.sim.evaluate import detection_scores, dynamic_detection
+    from rsm_graph.sim.simulate import SimConfig, generate, to_scans
+    from rsm_graph.sim.world import load_world
+
+    w = load_world(world)
+    cfg = replace(SimConfig(), duration=duration or None)
+    log = generate(w, cfg, seed)
+    static = generate(w, replace(cfg, movers=False), seed)
+    scans, static_scans = to_scans(log), to_scans(static)
+    gt = log.laser_truth()
+    odom_laser = se2.compose(log.odom, log.lidar.offset_pose())
+    ate_odom = ate(odom_laser, gt).rmse
+    truth = np.concatenate([lb[s.valid] for lb, s in zip(log.on_mover, scans)])
+    rows = []
+    for variant in variants:
+        config = load_config(None, VARIANTS[variant])
+        t0 = time.perf_counter()
+        res = run_scans(scans, config)
+        seconds = time.perf_counter() - t0
+        before, _ = dynamic_detection(scans, res.poses, log.on_mover, config.matcher)
+        after = detection_scores(np.concatenate([d[s.valid] for d, s in zip(res.labels, scans)]), truth)
+        a = ate(res.poses, gt)
+        T = align_se2(res.poses, gt)
+        kf = res.keyframe_indices
+        kposes = se2.compose(T, res.keyframe_poses)
+        kscans = [scans[i] for i in kf]
+        ref = build_grid(gt[kf], [static_scans[i] for i in kf], frame="laser")
+        all_map = build_grid(kposes, kscans, frame="laser")
+        static_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~res.labels[i] for i in kf])
+        g0, m0 = map_scores(all_map, ref)
+        g1, m1 = map_scores(static_map, ref)
+        rows.append(dict(case=name, variant=variant, scans=len(scans), seconds=round(seconds, 1),
+                         label_s=res.report.timings_s.get("labels", 0.0),
+                         p_before=before.precision, r_before=before.recall,
+                         p_after=after.precision, r_after=after.recall,
+                         ghosts_before=g0, ghosts_after=g1, missed_before=m0, missed_after=m1,
+                         ate=a.rmse, ate_odom=ate_odom))
+        print(_line(rows[-1]), flush=True)
+    return rows
+
+
+COLS = ("case", "variant", "scans", "seconds", "p_before", "r_before", "p_after", "r_after", "ghosts_before",
+        "ghosts_after", "missed_before", "missed_after", "ate", "ate_odom")
+
+
+def _line(row) -> str:
+    out = []
+    for c in COLS:
+        v = row[c]
+        out.append(f"{v:>13.3f}" if isinstance(v, float) else f"{v!s:>13}")
+    return " ".join(out)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds of each route (0: the whole route)")
+    ap.add_argument("--seeds", default="1,2,3,4,5", help="warehouse seeds")
+    ap.add_argument("--office-seed", type=int, default=1, help="seed of the office crowd case (-1: skip)")
+    ap.add_argument("--office-duration", type=float, default=0.0,
+                    help="seconds of the office route (0: the whole route, which the crowd walks)")
+    ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+    ap.add_argument("--json", default=None, help="write the rows and medians here")
+    args = ap.parse_args()
+    variants = [v for v in args.variants.split(",") if v]
+    bad = [v for v in variants if v not in VARIANTS]
+    if bad:
+        ap.error(f"unknown variant(s) {', '.join(bad)}; choose from {', '.join(VARIANTS)}")
+    print(" ".join(f"{c:>13s}" for c in COLS))
+    rows = []
+    for seed in [int(s) for s in args.seeds.split(",") if s]:
+        rows += run_case(f"warehouse{seed}", "warehouse", seed, args.duration, variants)
+    if args.office_seed >= 0:
+        rows += run_case("office-crowd", "office", args.office_seed, args.office_duration, variants)
+    summary = {}
+    print("\nmedians over the warehouse seeds:")
+    for v in variants:
+        wr = [r for r in rows if r["variant"] == v and r["case"].startswith("warehouse")]
+        if not wr:
+            continue
+        med = {c: median([r[c] for r in wr]) for c in COLS[4:]}
+        summary[v] = med
+        print(f"  {v:8s} labels before P {med['p_before']:.3f} R {med['r_before']:.3f} -> after P "
+              f"{med['p_after']:.3f} R {med['r_after']:.3f}; ghosts {med['ghosts_before']:.0f} -> "
+              f"{med['ghosts_after']:.0f} (ratio {med['ghosts_after'] / max(med['ghosts_before'], 1):.2f}); "
+              f"missed walls {med['missed_before']:.0f} -> {med['missed_after']:.0f}; "
+              f"ATE {med['ate']:.3f} m (odometry {med['ate_odom']:.3f} m)")
+    for r in rows:
+        if r["case"] == "office-crowd":
+            print(f"  office crowd, {r['variant']}: ATE {r['ate']:.3f} m, odometry {r['ate_odom']:.3f} m")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"args": vars(args), "rows": rows, "medians": summary}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""Moving objects in the pipeline: the temporal persistence test run on the tracked scans.
+
+Two uses of :class:`~rsm_graph.frontend.persistence.PersistenceFilter` (its evidence model: a return
+re-observed by an earlier scan is evidence for "static", a return inside space an earlier beam saw through
+is evidence for "dynamic"; the decision is the Bernoulli log-likelihood ratio against ``tau``):
+
+* :class:`OnlinePrior` (``dynamics.prior_weights``): while tracking, each scan's preprocessed points are
+  tested against the last L tracked scans, placed by the motion guess, and the posterior P(static) is
+  handed to ``match_scans`` as ``prior_weights``.
+* :func:`label_scans` (``dynamics.labels``): after the final optimisation, every valid beam of every scan
+  is tested against the ``window`` scans before it and after it, ``stride`` scans apart, placed by the
+  final poses. A beam is *dynamic* when its LLR is below ``tau``: the same rule as the prior weight
+  below 0.5 that marks ``MatchResult.dynamic`` (with the default ``tau = 0``). Comparing scans ``stride``
+  apart lets a walking person move beyond ``radius`` between the two views; looking both ways gives a
+  return seen only once (a person met at a corner) evidence from the scans that follow.
+
+The labels drive the map (dynamic returns mark no cell occupied, their rays still clear free space) and
+are written per beam to ``labels.npz`` (:mod:`rsm_graph.io.labels`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .. import se2
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    labels: bool = field(default=True, metadata=dict(
+        help="label every valid beam static / dynamic by temporal persistence against the neighbouring scans "
+             "(final poses; matcher.persistence.* sets the test): labels.npz, counts in report.json, and the "
+             "map built from static returns only"))
+    window: int = field(default=10, metadata=dict(
+        min=1, max=100, help="the labels compare a scan with this many scans on each side"))
+    stride: int = field(default=5, metadata=dict(
+        min=1, max=100, help="... those ``stride`` apart: scans k ± stride, k ± 2·stride, …"))
+    prior_weights: bool = field(default=False, metadata=dict(
+        help="while tracking, weight each scan's points in the match by their persistence P(static) "
+             "against the last matcher.persistence.window tracked scans"))
+    static_map: bool = field(default=True, metadata=dict(
+        help="build map.pgm from the static returns only (false: every return, movers leave trails)"))
+
+
+class OnlinePrior:
+    """The persistence filter fed with the tracked scans; ``weights`` gives the prior for a new scan."""
+
+    def __init__(self, match_config, enabled: bool):
+        from ..frontend.persistence import PersistenceFilter
+
+        self.enabled = enabled
+        self.filter = PersistenceFilter(match_config.persistence) if enabled else None
+
+    def weights(self, points, world_pose) -> np.ndarray | None:
+        """P(static) of ``points`` (laser frame) if the scan is at ``world_pose``; None when off or empty."""
+        if not self.enabled or len(self.filter) == 0 or len(points) == 0:
+            return None
+        return self.filter.evaluate(points, world_pose).weights
+
+    def remember(self, points, world_pose) -> None:
+        if self.enabled and len(points):
+            self.filter.add(points, world_pose)
+
+
+def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5) -> list[np.ndarray]:
+    """Per scan, a bool array over its beams: True where the valid beam's return is dynamic.
+
+    ``poses`` (N, 3) are world_T_laser of the scans; ``persistence`` is a PersistenceConfig (the test's
+    radius, p_s, p_d, tau, beam tolerance; its own window is not used: ``window`` scans are compared on
+    each side). Invalid beams (no return) are False.
+    """
+    from ..frontend.persistence import PersistenceFilter, log_likelihood_ratio
+
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    scans = list(scans)
+    if len(poses) != len(scans):
+        raise ValueError(f"label_scans: {len(poses)} poses for {len(scans)} scans")
+    points = [np.asarray(s.points(), dtype=float) for s in scans]
+    one = replace(persistence, window=1)
+    filters = []
+    for k, pts in enumerate(points):
+        f = PersistenceFilter(one)
+        f.add(pts, poses[k])
+        filters.append(f)
+    out = []
+    n = len(scans)
+    for k, scan in enumerate(scans):
+        pts = points[k]
+        flags = np.zeros(len(scan.ranges), dtype=bool)
+        if len(pts):
+            hits = np.zeros(len(pts), dtype=int)
+            misses = np.zeros(len(pts), dtype=int)
+            for j in range(1, window + 1):
+                for other in (k - j * stride, k + j * stride):
+                    if 0 <= other < n and len(filters[other]):
+                        r = filters[other].evaluate(pts, poses[k])
+                        hits += r.hits
+                        misses += r.misses
+            llr = log_likelihood_ratio(hits, misses, persistence.p_static, persistence.p_dynamic)
+            flags[np.flatnonzero(scan.valid)] = llr < persistence.tau
+        out.append(flags)
+    return out
+
+
+def counts(scans, labels) -> dict:
+    """Totals for report.json: scans labelled, valid beams, dynamic beams."""
+    return {"scans": len(labels), "valid_beams": int(sum(int(np.count_nonzero(s.valid)) for s in scans)),
+            "dynamic_beams": int(sum(int(np.count_nonzero(d)) for d in labels))}

@@ -1,0 +1,132 @@
+"""Moving objects end to end: the pipeline's per-beam dynamic labels, labels.npz, and maps without ghosts.
+
+Small simulated rooms of a few seconds: a person walking through is labelled dynamic and leaves no
+trace in the map; a parked cart that never moves is static and stays in the map; a door seen closed on
+the first lap and open on the second is cleared.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rsm_graph.config import ConfigError
+from rsm_graph.frontend.config import PersistenceConfig
+from rsm_graph.io.labels import read_labels
+from rsm_graph.io.occupancy import build_grid
+from rsm_graph.pipeline import load_config, run_scans, write_outputs
+from rsm_graph.sim.simulate import SimConfig, generate, to_scans
+from rsm_graph.sim.world import world_from_dict
+from rsm_graph.tracking.dynamics import label_scans
+
+ROOM = [[0, 0, 10, 0], [10, 0, 10, 6], [10, 6, 0, 6], [0, 6, 0, 0]]
+
+
+def _room(movers=(), boxes=(), route=((1.5, 1.5), (8.5, 1.5))):
+    return world_from_dict({"name": "room", "segments": ROOM, "boxes": [list(b) for b in boxes],
+                            "route": [list(p) for p in route], "movers": [dict(m) for m in movers]})
+
+
+def _occupied(grid, xy) -> bool:
+    r, c = grid.world_to_cell(np.asarray(xy, float))[0]
+    return bool(grid.trinary()[r, c] == 1)
+
+
+def _cells_near(grid, points, radius) -> int:
+    """Occupied cells within ``radius`` of any of ``points``."""
+    t = grid.trinary()
+    rr, cc = np.nonzero(t == 1)
+    xy = np.column_stack([grid.origin[0] + (cc + 0.5) * grid.resolution, grid.origin[1] + (rr + 0.5) * grid.resolution])
+    d = np.min(np.hypot(xy[:, None, 0] - points[None, :, 0], xy[:, None, 1] - points[None, :, 1]), axis=1)
+    return int(np.count_nonzero(d < radius))
+
+
+def test_walking_person_is_dynamic_and_absent_from_the_map(tmp_path):
+    # the person walks across the room (y = 4.5 → 1.5 is the robot's lane; x = 5 its path) at 1.2 m/s
+    world = _room(movers=[{"kind": "person", "path": [[5, 5.5], [5, 0.5]], "speed": 1.2}])
+    log = generate(world, replace(SimConfig(), duration=4.0), seed=3)
+    scans = to_scans(log)
+    result = run_scans(scans, load_config(None, {"keyframes": {"distance": 0.2}}))
+    assert result.labels is not None and len(result.labels) == len(scans)
+    flags = np.concatenate([d[s.valid] for d, s in zip(result.labels, scans)])
+    truth = np.concatenate([m[s.valid] for m, s in zip(log.on_mover, scans)])
+    assert truth.sum() > 100
+    recall = (flags & truth).sum() / truth.sum()
+    precision = (flags & truth).sum() / max(flags.sum(), 1)
+    assert recall > 0.9 and precision > 0.8, (precision, recall)
+    # the map of the run: the walls are there, the person's path is not
+    out = write_outputs(result, tmp_path / "run")
+    report = json.loads((out / "report.json").read_text())
+    assert report["dynamic_labels"]["dynamic_beams"] == int(flags.sum())
+    stamps, labels = read_labels(out / "labels.npz")
+    assert np.allclose(stamps, result.stamps) and all(np.array_equal(a, b) for a, b in zip(labels, result.labels))
+    kf = result.keyframe_indices
+    kscans = [scans[i] for i in kf]
+    path = np.column_stack([np.full(40, 5.0), np.linspace(1.0, 5.0, 40)])
+    everything = build_grid(result.keyframe_poses, kscans, frame="laser")
+    static = build_grid(result.keyframe_poses, kscans, frame="laser", hit_masks=[~result.labels[i] for i in kf])
+    assert _cells_near(everything, path, 0.3) > 10   # without the labels the person leaves a trail
+    assert _cells_near(static, path, 0.3) <= 2
+    assert _occupied(static, (5.0, 6.0 - 0.02)) and _occupied(static, (5.0, 0.02))
+
+
+def test_parked_cart_is_static():
+    # a cart parked beside the robot's lane, never moving: a box of the world, present in every scan
+    world = _room(boxes=[(5.0, 3.2, 1.2, 0.8, 0.0)])
+    log = generate(world, replace(SimConfig(), duration=4.0), seed=4)
+    scans = to_scans(log)
+    labels = label_scans(scans, log.laser_truth(), PersistenceConfig())
+    flags = np.concatenate([d[s.valid] for d, s in zip(labels, scans)])
+    assert flags.mean() < 0.02
+    # the cart's own returns: beams ending near the box
+    pts, hit = [], []
+    for d, s, p in zip(labels, scans, log.laser_truth()):
+        q = s.points()
+        c, sn = np.cos(p[2]), np.sin(p[2])
+        w = np.column_stack([p[0] + c * q[:, 0] - sn * q[:, 1], p[1] + sn * q[:, 0] + c * q[:, 1]])
+        near = (np.abs(w[:, 0] - 5.0) < 0.7) & (np.abs(w[:, 1] - 3.2) < 0.5)
+        hit.append(d[s.valid][near])
+    cart = np.concatenate(hit)
+    assert len(cart) > 200 and cart.mean() < 0.02
+
+
+def test_door_open_between_laps_is_cleared():
+    # a door across the room's far end (x = 9) is closed on the first pass and open on the second; the
+    # robot drives towards it twice; the final map shows the doorway free, the walls occupied
+    door = {"kind": "door", "hinge": [9, 2], "length": 2.0, "closed_deg": 90, "open_deg": 0,
+            "period": 20.0, "phase": 0.0}
+    world = _room(movers=[door], route=((1.5, 3.0), (6.5, 3.0), (1.5, 3.0), (6.5, 3.0)))
+    log = generate(world, replace(SimConfig(), duration=14.0), seed=5)
+    scans = to_scans(log)
+    gt = log.laser_truth()
+    labels = label_scans(scans, gt, PersistenceConfig())
+    first = [k for k, t in enumerate(log.stamps - log.stamps[0]) if t < 5.0]
+    closed_door = build_grid(gt[first], [scans[k] for k in first], frame="laser",
+                             hit_masks=[~labels[k] for k in first])
+    assert _occupied(closed_door, (9.0 + 0.02, 3.0))   # first lap: the door is there
+    grid = build_grid(gt, scans, frame="laser", hit_masks=[~d for d in labels])
+    assert not _occupied(grid, (9.0 + 0.02, 3.0))       # cleared once seen open
+    assert _occupied(grid, (10.0 - 0.02, 3.0))          # the wall behind the doorway
+
+
+def test_dynamics_config_keys_work():
+    cfg = load_config(None, {"dynamics": {"labels": False, "prior_weights": True, "window": 3, "stride": 2},
+                             "matcher": {"persistence": {"radius": 0.1}}})
+    assert (cfg.dynamics.labels, cfg.dynamics.prior_weights, cfg.dynamics.window) == (False, True, 3)
+    with pytest.raises(ConfigError, match="dynamics.stride"):
+        load_config(None, {"dynamics": {"stride": 0}})
+    with pytest.raises(ConfigError, match="dynamics.bogus"):
+        load_config(None, {"dynamics": {"bogus": 1}})
+
+
+def test_prior_weights_and_labels_switches_change_the_run():
+    world = _room(movers=[{"kind": "person", "path": [[3, 0.5], [3, 5.5]], "speed": 1.0},
+                          {"kind": "person", "path": [[6, 5.5], [6, 0.5]], "speed": 1.3}])
+    scans = to_scans(generate(world, replace(SimConfig(), duration=3.0), seed=6))
+    off = run_scans(scans, load_config(None, {"dynamics": {"labels": False}}))
+    assert off.labels is None and off.report.dynamic_labels is None
+    on = run_scans(scans, load_config(None, {"dynamics": {"labels": False, "prior_weights": True}}))
+    # the prior reaches the matcher: the front end's estimates move (slightly)
+    assert not np.allclose(on.poses, off.poses, atol=1e-9)
