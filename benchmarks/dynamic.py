@@ -15,7 +15,9 @@ For every case and configuration variant, in the same run:
   trajectory's SE(2) alignment) against the reference map of the static world's scans at the
   ground-truth poses of the same keyframes. Ghost cells: occupied in the run's map, free in the
   reference; missed walls: occupied in the reference, not occupied in the run's map. "before" maps
-  every return, "after" the static ones (the default);
+  every return, "after" the static ones (the default), "oracle" excludes exactly the beams the simulator
+  labels as on a moving body (the floor label-based exclusion can reach: a parked cart, a pallet before
+  it is relocated or a door at rest are in the log but not in the static world);
 * ATE rmse (after SE(2) alignment) of the run and of the wheel odometry.
 
 Variants (``--variants``): ``default``; ``prior`` (dynamics.prior_weights: the online persistence prior in
@@ -45,26 +47,34 @@ VARIANTS = {"default": {}, "prior": {"dynamics": {"prior_weights": True}},
             "em": {"matcher": {"kernel": "em"}}, "trim": {"matcher": {"keep_ratio": 0.8}}}
 
 
-def map_scores(grid, ref) -> tuple[int, int]:
+def map_scores(grid, ref, tolerance: int = 1) -> tuple[int, int]:
     """(ghost cells, missed-wall cells) of ``grid`` against the reference grid ``ref``, cell by cell
-    through world coordinates (the two grids have their own extents)."""
-    def lookup(g, xy):
+    through world coordinates (the two grids have their own extents). A wall drawn one cell off is
+    neither: a ghost is an occupied cell whose reference cell is free and has no occupied reference cell
+    within ``tolerance`` cells; a missed wall is an occupied reference cell with no occupied cell of
+    ``grid`` within ``tolerance`` cells."""
+    from scipy.ndimage import binary_dilation
+
+    def lookup(g, xy, t):
         rc = g.world_to_cell(xy)
         h, w = g.shape
         inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
         out = np.full(len(xy), -1, np.int8)
-        t = g.trinary()
         out[inside] = t[rc[inside, 0], rc[inside, 1]]
         return out
+
+    def near_occupied(g):
+        t = g.trinary()
+        return np.where(binary_dilation(t == 1, iterations=tolerance) if tolerance else t == 1, 1, t)
 
     def centres(g, mask):
         r, c = np.nonzero(mask)
         return np.column_stack([g.origin[0] + (c + 0.5) * g.resolution, g.origin[1] + (r + 0.5) * g.resolution])
 
     occ = centres(grid, grid.trinary() == 1)
-    ghosts = int(np.count_nonzero(lookup(ref, occ) == 0))
+    ghosts = int(np.count_nonzero(lookup(ref, occ, near_occupied(ref)) == 0))
     walls = centres(ref, ref.trinary() == 1)
-    missed = int(np.count_nonzero(lookup(grid, walls) != 1))
+    missed = int(np.count_nonzero(lookup(grid, walls, near_occupied(grid)) != 1))
     return ghosts, missed
 
 
@@ -102,20 +112,22 @@ def run_case(name, world, seed, duration, variants) -> list[dict]:
         ref = build_grid(gt[kf], [static_scans[i] for i in kf], frame="laser")
         all_map = build_grid(kposes, kscans, frame="laser")
         static_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~res.labels[i] for i in kf])
+        oracle_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~log.on_mover[i] for i in kf])
         g0, m0 = map_scores(all_map, ref)
         g1, m1 = map_scores(static_map, ref)
+        g2, _ = map_scores(oracle_map, ref)
         rows.append(dict(case=name, variant=variant, scans=len(scans), seconds=round(seconds, 1),
                          label_s=res.report.timings_s.get("labels", 0.0),
                          p_before=before.precision, r_before=before.recall,
                          p_after=after.precision, r_after=after.recall,
-                         ghosts_before=g0, ghosts_after=g1, missed_before=m0, missed_after=m1,
+                         ghosts_before=g0, ghosts_after=g1, ghosts_oracle=g2, missed_before=m0, missed_after=m1,
                          ate=a.rmse, ate_odom=ate_odom))
         print(_line(rows[-1]), flush=True)
     return rows
 
 
 COLS = ("case", "variant", "scans", "seconds", "p_before", "r_before", "p_after", "r_after", "ghosts_before",
-        "ghosts_after", "missed_before", "missed_after", "ate", "ate_odom")
+        "ghosts_after", "ghosts_oracle", "missed_before", "missed_after", "ate", "ate_odom")
 
 
 def _line(row) -> str:

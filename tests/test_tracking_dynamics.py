@@ -62,14 +62,30 @@ def test_walking_person_is_dynamic_and_absent_from_the_map(tmp_path):
     assert report["dynamic_labels"]["dynamic_beams"] == int(flags.sum())
     stamps, labels = read_labels(out / "labels.npz")
     assert np.allclose(stamps, result.stamps) and all(np.array_equal(a, b) for a, b in zip(labels, result.labels))
-    kf = result.keyframe_indices
-    kscans = [scans[i] for i in kf]
-    path = np.column_stack([np.full(40, 5.0), np.linspace(1.0, 5.0, 40)])
-    everything = build_grid(result.keyframe_poses, kscans, frame="laser")
-    static = build_grid(result.keyframe_poses, kscans, frame="laser", hit_masks=[~result.labels[i] for i in kf])
-    assert _cells_near(everything, path, 0.3) > 10   # without the labels the person leaves a trail
-    assert _cells_near(static, path, 0.3) <= 2
+    # the map from the static returns (every scan, at the true poses so that it reads in world coordinates)
+    gt = log.laser_truth()
+    static = build_grid(gt, scans, frame="laser", hit_masks=[~d for d in result.labels])
+    path = np.column_stack([np.full(50, 5.0), np.linspace(0.5, 5.5, 50)])
+    assert _cells_near(static, path, 0.3) == 0
     assert _occupied(static, (5.0, 6.0 - 0.02)) and _occupied(static, (5.0, 0.02))
+
+
+def test_a_dynamic_return_marks_nothing_occupied_but_its_ray_still_clears():
+    from rsm_graph.io.scan import make_scan
+
+    # two beams straight ahead: at 3 m a wall; in the next two scans a person at 1.5 m in front of it
+    angles0, inc = -0.01, 0.02
+    wall = make_scan(0.0, np.array([3.0, 3.0]), angles0, inc, 0.0, 10.0)
+    person = make_scan(0.1, np.array([1.5, 1.5]), angles0, inc, 0.0, 10.0)
+    poses = np.zeros((3, 3))
+    kept = build_grid(poses, [wall, person, person], frame="laser")
+    assert _occupied(kept, (1.48, 0.0)) and _occupied(kept, (2.98, 0.0))
+    dyn = np.array([False, False])
+    masked = build_grid(poses, [wall, person, person], frame="laser", hit_masks=[None, dyn, dyn])
+    assert not _occupied(masked, (1.48, 0.0)) and _occupied(masked, (2.98, 0.0))
+    assert masked.trinary()[tuple(masked.world_to_cell((1.0, 0.0))[0])] == 0   # the ray still clears
+    with pytest.raises(ValueError, match="hit masks"):
+        build_grid(poses, [wall, person, person], frame="laser", hit_masks=[None])
 
 
 def test_parked_cart_is_static():
