@@ -146,3 +146,18 @@ def test_prior_weights_and_labels_switches_change_the_run():
     on = run_scans(scans, load_config(None, {"dynamics": {"labels": False, "prior_weights": True}}))
     # the prior reaches the matcher: the front end's estimates move (slightly)
     assert not np.allclose(on.poses, off.poses, atol=1e-9)
+
+
+def test_map_command_excludes_dynamic_returns_unless_asked(tmp_path):
+    from rsm_graph.cli import main
+    from rsm_graph.io.mapfile import read_pgm
+    from rsm_graph.sim.simulate import write_log
+
+    world = _room(movers=[{"kind": "person", "path": [[3.5, 3.0], [9.5, 3.0]], "speed": 0.5}],
+                  route=((1.0, 3.0), (3.0, 3.0)))
+    paths = write_log(generate(world, replace(SimConfig(), duration=3.0), seed=3), tmp_path, "room")
+    common = [str(paths["log"]), str(paths["gt"]), "--frame", "laser"]
+    assert main(["map", *common, "--out", str(tmp_path / "static")]) == 0
+    assert main(["map", *common, "--out", str(tmp_path / "all"), "--keep-dynamic"]) == 0
+    occupied = [int(np.count_nonzero(read_pgm(tmp_path / d / "map.pgm") == 0)) for d in ("static", "all")]
+    assert occupied[0] < occupied[1]

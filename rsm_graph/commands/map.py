@@ -5,7 +5,8 @@ from ._logargs import add_log_arguments, check_numbers, open_log, skipped_note
 
 HELP = "build an occupancy grid (map.pgm + map.yaml) and map.png from a log and a TUM trajectory"
 DESCRIPTION = (HELP + ". Each scan is placed at the trajectory pose with the nearest stamp (within --tol); "
-               "scans without one are left out. The output folder is replaced atomically.")
+               "scans without one are left out. Returns that temporal persistence labels dynamic (moving people, "
+               "carts) mark no cell occupied unless --keep-dynamic. The output folder is replaced atomically.")
 
 
 def add_arguments(parser) -> None:
@@ -20,6 +21,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--beam-step", type=int, default=1, metavar="K", help="use every k-th beam")
     parser.add_argument("--max-range", type=float, metavar="M",
                         help="clip beams to this range (m) (default: no clipping)")
+    parser.add_argument("--keep-dynamic", action="store_true",
+                        help="map every return; by default returns labelled dynamic by temporal persistence "
+                             "(against the neighbouring scans, at the trajectory's poses) mark nothing occupied")
     parser.add_argument("--title", help="PNG title (default: the log's file name)")
 
 
@@ -57,8 +61,21 @@ def main(args) -> int:
                        f"(log stamps {span[0]:.3f} to {span[1]:.3f}; trajectory stamps {float(stamps[0]):.3f} to "
                        f"{float(stamps[-1]):.3f})")
     kw = dict(frame=args.frame, scan_step=args.scan_step, beam_step=args.beam_step)
+    masks = None
+    if not args.keep_dynamic:
+        from .. import se2
+        from ..config import PipelineConfig
+        from ..tracking.dynamics import label_scans
+
+        p = np.array(used_poses)
+        lasers = p if args.frame == "laser" else np.array([se2.compose(q, s.laser_offset)
+                                                           for q, s in zip(p, used_scans)])
+        d = PipelineConfig().dynamics
+        masks = [~m for m in label_scans(used_scans, lasers, PipelineConfig().matcher.persistence,
+                                         d.window, d.stride)]
     plan = plan_grid(np.array(used_poses), used_scans, resolution=args.resolution, max_range=args.max_range, **kw)
-    grid = build_grid(np.array(used_poses), used_scans, resolution=plan.resolution, max_range=plan.max_range, **kw)
+    grid = build_grid(np.array(used_poses), used_scans, resolution=plan.resolution, max_range=plan.max_range,
+                      hit_masks=masks, **kw)
     with atomic_directory(args.out, "map", inputs=inputs) as tmp:
         write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
         plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={Path(args.trajectory).name: poses},
