@@ -1,5 +1,5 @@
 # rsm-graph default pipeline configuration (the same values as the built-in defaults).
-# Every key is optional: a config file only needs the keys it changes. Full reference: README.md.
+# Every key is optional: a config file only needs the keys it changes. Full reference: docs/config.md.
 # Per-log files (configs/LOG.yaml, read by benchmarks/radish.py) may state sensor facts only: the three
 # radish bags' files state the sweep time their bags do not record (FR079's laser offset comes from /tf_static).
 sensor:
@@ -24,6 +24,12 @@ submap:
   voxel: 0.05
 nonkeyframes: match
 matcher: {}               # the front end's own defaults (rsm_graph.frontend.config.MatchConfig)
+dynamics:
+  labels: false
+  window: 10
+  stride: 5
+  prior_weights: false
+  static_map: false
 odometry:
   sigma_xy: 0.02
   sigma_xy_per_m: 0.1

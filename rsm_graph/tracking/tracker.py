@@ -16,8 +16,9 @@ import numpy as np
 from .. import se2
 from ..backend import edge_policy, odometry
 from ..graph import PoseGraph
-from .keyframes import is_keyframe
 from .decision import Candidate, choose
+from .dynamics import OnlinePrior
+from .keyframes import is_keyframe
 from .motion import MotionPrior, fuse
 from .preprocess import scan_points, voxel_downsample
 from .submap import merge
@@ -62,6 +63,7 @@ class Tracker:
         self.stats = TrackingStats()
         self.scans = ScanRecords()
         self.motion = MotionPrior()
+        self.persistence = OnlinePrior(config.matcher, config.dynamics.prior_weights)
         self.target = None  # prepared local map of the newest keyframe
         self.map_keyframes = config.submap.keyframes if config.loop_closure.enabled \
             else config.submap.keyframes_without_loops
@@ -90,10 +92,11 @@ class Tracker:
         want_kf = is_keyframe(guesses[0], scan.stamp - last.stamp, self.cfg.keyframes)
         match, decision, rel = None, None, None
         if usable and (want_kf or self.cfg.nonkeyframes == "match" or rel_odom is None):
+            weights = self.persistence.weights(pts, se2.compose(self.poses[-1], guesses[0]))
             prior, prior_cov = self.motion.odometry_prediction(scan.stamp, odom, rel_odom, guesses, self.poses,
                                                                self.cfg)
-            match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, **kw), self.cfg,
-                                         prior, prior_cov, self.stats.prior_choices)
+            match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, weights, **kw),
+                                         self.cfg, prior, prior_cov, self.stats.prior_choices)
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -103,6 +106,8 @@ class Tracker:
                 self.motion.last_rel = rel
                 want_kf = is_keyframe(rel, scan.stamp - last.stamp, self.cfg.keyframes)
         self.motion.prev_odom = odom
+        if usable:
+            self.persistence.remember(pts, se2.compose(self.poses[-1], rel if rel is not None else guesses[0]))
         self.motion.remember(scan.stamp, len(self.keyframes) - 1, rel)
         self.stats.matching_s += time.perf_counter() - t0
         if want_kf and usable:
@@ -122,10 +127,10 @@ class Tracker:
         velocity = self.motion.velocity(float(scan.stamp), odom, last_stamp, self.poses) if duration > 0 else None
         return voxel_downsample(scan_points(scan, self.cfg.preprocess, velocity, duration), self.cfg.preprocess.voxel)
 
-    def _match(self, pts, guess, initial_search=None):
+    def _match(self, pts, guess, weights=None, initial_search=None):
         from ..frontend.matcher import match_scans
 
-        res = match_scans(pts, self.target, initial_guess=guess, config=self.cfg.matcher,
+        res = match_scans(pts, self.target, initial_guess=guess, config=self.cfg.matcher, prior_weights=weights,
                           initial_search=initial_search)
         self.stats.inlier_ratios.append(float(res.inlier_ratio))
         self.stats.condition_numbers.append(float(res.condition_number))
