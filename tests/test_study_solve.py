@@ -8,7 +8,7 @@ from rsm_graph import se2
 from rsm_graph.errors import RsmError
 from rsm_graph.graph import Edge, PoseGraph
 from rsm_graph.metrics import ate
-from rsm_graph.study import solve
+from rsm_graph.study import groups, solve
 from rsm_graph.study.init import spanning_tree_poses
 from rsm_graph.study.outliers import inject, parse_specs
 from rsm_graph.study.synthetic import square_laps
@@ -135,7 +135,7 @@ def test_adjoint_matches_gtsam_and_its_definition():
     import gtsam
 
     T = np.array([[1.5, -2.0, 0.7], [0.0, 3.0, -2.9]])
-    A = solve._adjoint(T)
+    A = groups._adjoint(T)
     xi = np.array([0.1, -0.2, 0.05])
     for k, t in enumerate(T):
         np.testing.assert_allclose(A[k], se2.to_pose2(t).AdjointMap(), atol=1e-12)

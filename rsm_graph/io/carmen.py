@@ -166,14 +166,7 @@ def read_carmen(path: str | os.PathLike, scan_topic: str | None = None, skip_bad
     """Stream the scans of one laser from a CARMEN log (see the module docstring for the rules)."""
     stats = stats if stats is not None else ReadStats()
     stats.format = "carmen"
-    if scan_topic is None:
-        found = peek_laser_types(path)
-        laser = found[0] if found else None
-    else:
-        laser = scan_topic.upper()
-        if laser not in LASER_TYPES:
-            raise InputError(path, f"unknown CARMEN laser message {scan_topic!r}; choose one of "
-                                   f"{', '.join(LASER_TYPES)}")
+    laser = _choose_laser(path, scan_topic)
     stats.scan_topic = laser
     params = _Params()
     stats.params = params.values
@@ -207,11 +200,7 @@ def read_carmen(path: str | os.PathLike, scan_topic: str | None = None, skip_bad
                             stats.n_scans += 1
                             yield with_odom(s, pose)
                 elif word == "ODOM" and interp is not None:
-                    v = _floats(tokens, 1, 7, path, lineno, "ODOM", names=_ODOM)
-                    t = _stamp_after(tokens, 7, path, lineno, "ODOM")
-                    if last_odom_t is not None and t < last_odom_t:
-                        raise InputError(path, f"ODOM stamp {t!r} is before the previous one ({last_odom_t!r})",
-                                         line=lineno)
+                    t, v = _odom_reading(tokens, path, lineno, last_odom_t)
                     last_odom_t = t
                     stats.n_odom += 1
                     for s, pose in interp.add_odom(t, v[:3]):
@@ -225,6 +214,28 @@ def read_carmen(path: str | os.PathLike, scan_topic: str | None = None, skip_bad
         for s, pose in interp.finish():
             stats.n_scans += 1
             yield with_odom(s, pose)
+
+
+def _choose_laser(path, scan_topic: str | None) -> str | None:
+    """The laser message to read: the one asked for (validated), else the preferred one the log has."""
+    if scan_topic is None:
+        found = peek_laser_types(path)
+        return found[0] if found else None
+    laser = scan_topic.upper()
+    if laser not in LASER_TYPES:
+        raise InputError(path, f"unknown CARMEN laser message {scan_topic!r}; choose one of "
+                               f"{', '.join(LASER_TYPES)}")
+    return laser
+
+
+def _odom_reading(tokens, path, lineno, last_odom_t):
+    """(stamp, values) of an ODOM line; stamps must not go backwards, the interpolation relies on it."""
+    v = _floats(tokens, 1, 7, path, lineno, "ODOM", names=_ODOM)
+    t = _stamp_after(tokens, 7, path, lineno, "ODOM")
+    if last_odom_t is not None and t < last_odom_t:
+        raise InputError(path, f"ODOM stamp {t!r} is before the previous one ({last_odom_t!r})",
+                         line=lineno)
+    return t, v
 
 
 def _parse_laser(word, tokens, path, lineno, params: _Params, spacing, range_max) -> Scan:

@@ -225,86 +225,128 @@ def read_bag(path: str | os.PathLike, scan_topic: str | None = None, odom_topic:
     try:
         ros1 = not reader.is2
         stats.format = "rosbag1" if ros1 else ("rosbag2" if path.is_dir() else "mcap")
-        topics = topics_of(reader)
-        stats.topic_types = {t: ty for t, (ty, _n) in topics.items()}
-        stats.messages.update({t: n for t, (_ty, n) in topics.items()})
-        scan_t = _choose_topic(path, topics, scan_topic, LASERSCAN, "LaserScan", True)
-        odom_t = _choose_topic(path, topics, odom_topic, ODOMETRY, "Odometry", odom_topic is not None)
-        stats.scan_topic, stats.odom_topic = scan_t, odom_t
+        scan_t, odom_t = _select_topics(path, reader, scan_topic, odom_topic, stats)
         scan_conns = [c for c in reader.connections if c.topic == scan_t]
         odom_conns = [c for c in reader.connections if c.topic == odom_t]
         static = _static_transforms(reader)
         base = (_first_odom_child(reader, odom_conns, ros1) if odom_conns else None) or "base_link"
-        offsets: dict[str, np.ndarray] = {}
-        interp = OdomInterpolator() if odom_conns else None
         spacing = None if beam_spacing_deg is None else math.radians(beam_spacing_deg)
-        last_odom_t = None
-        scan_ids = {c.id for c in scan_conns}
-
-        def offset_for(frame):
-            if frame not in offsets:
-                chain = static_chain(static, base, frame)
-                if chain is None:
-                    stats.laser_offset_source = (f"identity (no /tf_static chain {base} → {frame})")
-                    chain = np.zeros(3)
-                else:
-                    stats.laser_offset_source = f"/tf_static {base} → {frame}"
-                offsets[frame] = chain
-            return offsets[frame]
-
-        index = -1
-        try:
-            for conn, _t, raw in reader.messages(connections=scan_conns + odom_conns):
-                index += 1
-                try:
-                    if conn.id in scan_ids:
-                        d = decode_laserscan_ros1(raw) if ros1 else decode_laserscan_msg(
-                            reader.deserialize(raw, conn.msgtype))
-                        _check_finite(path, index, conn.topic, stamp=d["stamp"], angle_min=d["angle_min"],
-                                      angle_increment=d["angle_increment"], range_min=d["range_min"])
-                        item = (d, offset_for(d["frame"]), index)
-                        if interp is None:
-                            stats.n_scans += 1
-                            yield _scan_from(item, spacing, range_max, None)
-                            continue
-                        released = interp.add_scan(d["stamp"], item)
-                    else:
-                        t, _child, pose = decode_odometry_ros1(raw) if ros1 else decode_odometry_msg(
-                            reader.deserialize(raw, conn.msgtype))
-                        _check_finite(path, index, conn.topic, stamp=t, x=pose[0], y=pose[1], yaw=pose[2])
-                        if last_odom_t is not None and t < last_odom_t:
-                            raise InputError(path, f"odometry stamp {t!r} on {odom_t} is before the previous "
-                                                   f"one ({last_odom_t!r})", line=index, what="message")
-                        last_odom_t = t
-                        stats.n_odom += 1
-                        released = interp.add_odom(t, pose)
-                except InputError as err:
-                    if not skip_bad:
-                        raise
-                    stats.skip(err)
-                    continue
-                except (struct.error, ValueError, UnicodeDecodeError) as exc:
-                    err = InputError(path, f"malformed {conn.msgtype} message on {conn.topic}: {exc}",
-                                     line=index, what="message")
-                    if not skip_bad:
-                        raise err from None
-                    stats.skip(err)
-                    continue
-                for item, pose in released:
-                    stats.n_scans += 1
-                    yield _scan_from(item, spacing, range_max, pose)
-        except InputError:
-            raise
-        except Exception as exc:  # a corrupt chunk surfaces from inside rosbags while iterating
-            if type(exc).__module__.startswith("rosbags") or isinstance(exc, (EOFError, OSError)):
-                raise InputError(path, f"cannot read bag: {exc}", line=index + 1, what="message") from None
-            raise
-        if interp is not None:
-            for item, pose in interp.finish():
-                stats.n_scans += 1
-                yield _scan_from(item, spacing, range_max, pose)
+        yield from _stream_scans(path, reader, ros1, scan_conns, odom_conns, _LaserOffsets(static, base, stats),
+                                 skip_bad, spacing, range_max, stats)
     finally:
         bag.close()
+
+
+def _select_topics(path, reader, scan_topic, odom_topic, stats: ReadStats) -> tuple[str, str | None]:
+    """(scan topic, odometry topic or None), recording the bag's topics in ``stats``.
+
+    The odometry topic is optional unless asked for by name: a bag without one yields scans without odometry.
+    """
+    topics = topics_of(reader)
+    stats.topic_types = {t: ty for t, (ty, _n) in topics.items()}
+    stats.messages.update({t: n for t, (_ty, n) in topics.items()})
+    scan_t = _choose_topic(path, topics, scan_topic, LASERSCAN, "LaserScan", True)
+    odom_t = _choose_topic(path, topics, odom_topic, ODOMETRY, "Odometry", odom_topic is not None)
+    stats.scan_topic, stats.odom_topic = scan_t, odom_t
+    return scan_t, odom_t
+
+
+class _LaserOffsets:
+    """base_T_laser per scan frame, from the static transform tree (identity when there is no chain).
+
+    Looked up once per frame; ``stats.laser_offset_source`` records where the last new one came from.
+    """
+
+    def __init__(self, static, base: str, stats: ReadStats):
+        self.static, self.base, self.stats = static, base, stats
+        self.offsets: dict[str, np.ndarray] = {}
+
+    def __call__(self, frame: str) -> np.ndarray:
+        if frame not in self.offsets:
+            base = self.base
+            chain = static_chain(self.static, base, frame)
+            if chain is None:
+                self.stats.laser_offset_source = (f"identity (no /tf_static chain {base} → {frame})")
+                chain = np.zeros(3)
+            else:
+                self.stats.laser_offset_source = f"/tf_static {base} → {frame}"
+            self.offsets[frame] = chain
+        return self.offsets[frame]
+
+
+def _stream_scans(path, reader, ros1, scan_conns, odom_conns, offset_for, skip_bad, spacing, range_max,
+                  stats: ReadStats) -> Iterator[Scan]:
+    """The scans of the chosen connections in bag order, odometry interpolated when there is any.
+
+    A malformed message is an :class:`InputError` naming its index (skipped and counted with ``skip_bad``);
+    a corrupt bag is one too.
+    """
+    interp = OdomInterpolator() if odom_conns else None
+    last_odom_t = None
+    scan_ids = {c.id for c in scan_conns}
+    index = -1
+    try:
+        for conn, _t, raw in reader.messages(connections=scan_conns + odom_conns):
+            index += 1
+            try:
+                if conn.id in scan_ids:
+                    d = _decode_scan(path, reader, conn, raw, ros1, index)
+                    item = (d, offset_for(d["frame"]), index)
+                    if interp is None:
+                        stats.n_scans += 1
+                        yield _scan_from(item, spacing, range_max, None)
+                        continue
+                    released = interp.add_scan(d["stamp"], item)
+                else:
+                    t, pose = _decode_odom(path, reader, conn, raw, ros1, index, last_odom_t)
+                    last_odom_t = t
+                    stats.n_odom += 1
+                    released = interp.add_odom(t, pose)
+            except InputError as err:
+                if not skip_bad:
+                    raise
+                stats.skip(err)
+                continue
+            except (struct.error, ValueError, UnicodeDecodeError) as exc:
+                err = InputError(path, f"malformed {conn.msgtype} message on {conn.topic}: {exc}",
+                                 line=index, what="message")
+                if not skip_bad:
+                    raise err from None
+                stats.skip(err)
+                continue
+            for item, pose in released:
+                stats.n_scans += 1
+                yield _scan_from(item, spacing, range_max, pose)
+    except InputError:
+        raise
+    except Exception as exc:  # a corrupt chunk surfaces from inside rosbags while iterating
+        if type(exc).__module__.startswith("rosbags") or isinstance(exc, (EOFError, OSError)):
+            raise InputError(path, f"cannot read bag: {exc}", line=index + 1, what="message") from None
+        raise
+    if interp is not None:
+        for item, pose in interp.finish():
+            stats.n_scans += 1
+            yield _scan_from(item, spacing, range_max, pose)
+
+
+def _decode_scan(path, reader, conn, raw, ros1: bool, index: int) -> dict:
+    """The fields of one LaserScan message, its stamp and beam geometry checked finite."""
+    d = decode_laserscan_ros1(raw) if ros1 else decode_laserscan_msg(reader.deserialize(raw, conn.msgtype))
+    _check_finite(path, index, conn.topic, stamp=d["stamp"], angle_min=d["angle_min"],
+                  angle_increment=d["angle_increment"], range_min=d["range_min"])
+    return d
+
+
+def _decode_odom(path, reader, conn, raw, ros1: bool, index: int, last_odom_t):
+    """(stamp, planar pose) of one Odometry message; stamps must not go backwards (the interpolation
+    relies on it)."""
+    t, _child, pose = decode_odometry_ros1(raw) if ros1 else decode_odometry_msg(
+        reader.deserialize(raw, conn.msgtype))
+    _check_finite(path, index, conn.topic, stamp=t, x=pose[0], y=pose[1], yaw=pose[2])
+    if last_odom_t is not None and t < last_odom_t:
+        raise InputError(path, f"odometry stamp {t!r} on {conn.topic} is before the previous "
+                               f"one ({last_odom_t!r})", line=index, what="message")
+    return t, pose
 
 
 def _check_finite(path, index, topic, **values) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .. import se2
+from .. import chi2, se2
 
 
 def _adjoint(T: np.ndarray) -> np.ndarray:
@@ -69,6 +69,24 @@ def pair_cycles(graph, lc_index, radius: int, dead_reckoning) -> tuple[np.ndarra
              + _transport(se2.inverse(o2), cov[b]) + n2 * step_cov)
     e = se2.log(loop)
     return pairs, np.einsum("ni,nij,nj->n", e, np.linalg.inv(sigma), e)
+
+
+def supported(graph, lc_index, radius: int, dead_reckoning, gate: float = chi2.quantile(0.999)) -> np.ndarray:
+    """Loop closures confirmed by a *consistent* neighbour: another loop closure within ``radius`` poses at
+    both ends (real ones come in runs along a revisited stretch, forwards (i+m, j+m) or backwards
+    (i+m, j−m)) whose small cycle with it (:func:`pair_cycles`) is the identity within ``gate`` (χ²).
+
+    The test involves only short odometry segments, so it works however far the dead reckoning has
+    drifted. A random wrong edge almost never has such a partner; mutually consistent groups do and are
+    left to the robust stage (the support screen of the screened method, :mod:`rsm_graph.study.solve`).
+    ``dead_reckoning`` = (ids, poses) composed along the odometry.
+    """
+    pairs, r2 = pair_cycles(graph, lc_index, radius, dead_reckoning)
+    out = np.zeros(len(lc_index), dtype=bool)
+    ok = pairs[r2 <= gate]
+    out[ok[:, 0]] = True
+    out[ok[:, 1]] = True
+    return out
 
 
 def components(n: int, pairs: np.ndarray) -> np.ndarray:

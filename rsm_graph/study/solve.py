@@ -3,7 +3,8 @@
 Odometry edges (|i − j| = 1) keep their plain Gaussian noise: the outlier protocols never corrupt them and
 the robust kernels and GNC treat them as known inliers. Loop closures get ``noiseModel.Robust`` with the
 chosen mEstimator, all built through :mod:`rsm_graph.backend.noise` (shared with the SLAM pipeline).
-The first pose is anchored by a prior at its initial value.
+The first pose is anchored by a prior at its initial value. The methods and their names are defined in
+:mod:`rsm_graph.study.methods` (re-exported here); the support screen is :func:`rsm_graph.study.groups.supported`.
 """
 from __future__ import annotations
 
@@ -11,12 +12,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree  # imported here so that its one-off import cost is not timed in solve()
 
 from .. import chi2, se2
-from ..errors import UsageError
 from ..backend import noise
 from ..backend.graph import values_to_array
+from .groups import supported  # imports scipy here, so its one-off cost is not timed in solve()
+from .methods import ALIASES, GNC_LOSSES, Method, parse_method  # noqa: F401  (re-exported: the method names)
 
 # χ²(3) quantiles (rsm_graph.chi2): 99 % is the GNC inlier threshold
 CHI2_3DOF_99 = chi2.quantile(0.99)
@@ -108,60 +109,6 @@ def lm_params(max_iterations: int = 100, rel_tol: float = 1e-5, abs_tol: float =
     return p
 
 
-# ----------------------------------------------------------------------------------------------------
-# Methods
-
-GNC_LOSSES = {"gnc-tls": "TLS", "gnc-gm": "GM"}
-ALIASES = {"l2": "none", "gm": "geman_mcclure", "geman-mcclure": "geman_mcclure"}
-
-
-@dataclass(frozen=True)
-class Method:
-    """One way of optimising a graph with outliers. ``label`` is what tables and JSON call it."""
-    label: str
-    kernel: str = "none"          # mEstimator on loop closures (noise.KERNELS)
-    constant: float | None = None  # kernel constant in whitened units (None: noise.KERNEL_DEFAULTS)
-    gnc: str | None = None        # "TLS" | "GM": GncLMOptimizer, odometry + prior as known inliers
-    screened: bool = False        # support pre-screen → robust stage → gated L2 refinement
-    verified: bool = False        # our method: folded chains, χ² gates, group check (study.verify)
-    auto_threshold: bool = False  # GNC: inlier threshold from the graph's own residuals (gnc-tls-auto)
-
-
-def parse_method(text: str) -> Method:
-    """``dcs``, ``dcs:2.5``, ``gnc-tls``, ``gnc-gm``, ``screened`` (GM stage), ``screened-dcs``,
-    ``screened-gnc-tls`` (GNC-TLS as the first robust stage), …"""
-    name, _, const = text.strip().lower().partition(":")
-    if name in ("gnc-tls-auto", "gnc-gm-auto"):
-        if const:
-            raise ValueError(f"method {text!r}: the automatic threshold takes no constant")
-        return Method(text.strip(), gnc=GNC_LOSSES[name[:-5]], auto_threshold=True)
-    if name == "verified":
-        if const:
-            raise ValueError(f"method {text!r}: 'verified' takes no constant")
-        return Method(text.strip(), kernel="cauchy", verified=True)
-    constant = None
-    if const:
-        try:
-            constant = float(const)
-        except ValueError:
-            raise UsageError(f"method {text!r}: kernel constant {const!r} is not a number") from None
-        if not constant > 0:
-            raise UsageError(f"method {text!r}: kernel constant must be > 0")
-    screened = name.startswith("screened")
-    base = name[len("screened"):].lstrip("-") if screened else name
-    if screened and not base:
-        base = "geman_mcclure"
-    base = ALIASES.get(base, base)
-    if base in GNC_LOSSES:
-        # screened-gnc-*: GNC is the first robust stage, Geman-McClure the second
-        return Method(text.strip(), kernel="geman_mcclure" if screened else "none", gnc=GNC_LOSSES[base],
-                      constant=constant, screened=screened)
-    if base not in noise.KERNELS:
-        valid = ", ".join(sorted(set(noise.KERNELS) | set(ALIASES) | set(GNC_LOSSES)))
-        raise UsageError(f"unknown method {text!r}; valid: {valid}, and screened[-KERNEL] (our method)")
-    return Method(text.strip(), kernel=base, constant=constant, screened=screened)
-
-
 @dataclass(frozen=True)
 class ScreenConfig:
     support_radius: int = 10        # LCs whose endpoints both lie within this many poses support each other
@@ -171,71 +118,6 @@ class ScreenConfig:
     leverage_band: float = 10.0     # excluded edges within this × the gate are re-tested inside the fit
     stage_iterations: int = 30      # LM iterations of the robust stage
     stage_tol: float = 1e-3         # its relative/absolute error tolerance
-
-
-def _adjoint(T: np.ndarray) -> np.ndarray:
-    """SE(2) adjoint (N,3,3) in GTSAM's (x, y, θ) order: Exp(Ad(T) ξ) = T Exp(ξ) T⁻¹."""
-    c, s_, x, y = np.cos(T[:, 2]), np.sin(T[:, 2]), T[:, 0], T[:, 1]
-    A = np.zeros((len(T), 3, 3))
-    A[:, 0, 0], A[:, 0, 1], A[:, 0, 2] = c, -s_, y
-    A[:, 1, 0], A[:, 1, 1], A[:, 1, 2] = s_, c, -x
-    A[:, 2, 2] = 1.0
-    return A
-
-
-def _transport(T: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    A = _adjoint(T)
-    return A @ cov @ np.transpose(A, (0, 2, 1))
-
-
-def supported(graph, lc_index, radius: int, dead_reckoning, gate: float = CHI2_3DOF_999) -> np.ndarray:
-    """Loop closures confirmed by a *consistent* neighbour: another loop closure within ``radius`` poses at
-    both ends (real ones come in runs along a revisited stretch, forwards (i+m, j+m) or backwards
-    (i+m, j−m)) such that the small cycle z_a⁻¹ ∘ O(lo_a→lo_b) ∘ z_b ∘ O(hi_b→hi_a) through the two short
-    odometry segments O is the identity within ``gate`` (χ², covariance propagated to first order).
-
-    The test involves only short odometry segments, so it works however far the dead reckoning has
-    drifted. A random wrong edge almost never has such a partner; mutually consistent groups do and are
-    left to the robust stage. ``dead_reckoning`` = (ids, poses) composed along the odometry.
-    """
-    ij, z, info = graph.arrays()
-    ij, z, info = ij[lc_index], z[lc_index], info[lc_index]
-    out = np.zeros(len(lc_index), dtype=bool)
-    if len(lc_index) < 2:
-        return out
-    flip = ij[:, 0] > ij[:, 1]
-    lo_hi = np.sort(ij, axis=1)
-    cov = np.linalg.inv(info)
-    # orient every loop closure lo → hi; (z Exp ξ)⁻¹ = z⁻¹ Exp(−Ad(z) ξ)
-    cov[flip] = _transport(z[flip], cov[flip])
-    z = np.where(flip[:, None], se2.inverse(z), z)
-    pairs = cKDTree(lo_hi.astype(float)).query_pairs(radius, p=np.inf, output_type="ndarray")
-    if not len(pairs):
-        return out
-    ids, P = dead_reckoning
-    pos = np.searchsorted(np.asarray(ids), lo_hi)
-    a, b = pairs[:, 0], pairs[:, 1]
-    o1 = se2.between(P[pos[a, 0]], P[pos[b, 0]])
-    o2 = se2.between(P[pos[b, 1]], P[pos[a, 1]])
-    odo = graph.odometry_mask()
-    step_cov = np.linalg.inv(np.array([e.information for e, o in zip(graph.edges, odo) if o])).mean(axis=0) \
-        if odo.any() else np.zeros((3, 3))
-    n1 = np.abs(lo_hi[a, 0] - lo_hi[b, 0])[:, None, None]
-    n2 = np.abs(lo_hi[a, 1] - lo_hi[b, 1])[:, None, None]
-    tail_b = se2.compose(z[b], o2)                       # z_b ∘ O2
-    tail_o1 = se2.compose(o1, tail_b)                    # O1 ∘ z_b ∘ O2
-    loop = se2.compose(se2.inverse(z[a]), tail_o1)
-    # right-perturbation of each factor, moved to the end of the product
-    sigma = (_transport(se2.inverse(loop), cov[a])                   # z_a⁻¹ (sign irrelevant for Σ)
-             + _transport(se2.inverse(tail_b), n1 * step_cov)        # O1
-             + _transport(se2.inverse(o2), cov[b])                   # z_b
-             + n2 * step_cov)                                        # O2
-    e = se2.log(loop)
-    r2 = np.einsum("ni,nij,nj->n", e, np.linalg.inv(sigma), e)
-    ok = r2 <= gate
-    out[a[ok]] = True
-    out[b[ok]] = True
-    return out
 
 
 def _lm(fg, values, params):

@@ -76,76 +76,114 @@ def _lm(fg, values, max_iterations=100, tol=1e-5):
 
 
 def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig()) -> Verified:
-    from .solve import to_values, values_to_array
-
-    R = reduce_graph(graph, (ids, p0))
-    lcr = np.nonzero(~R.inlier)[0]                       # reduced-edge positions of the loop closures
-    order = np.searchsorted(lc_index, R.edge_index[lcr])  # … and their positions in lc_index
-    lcr = lcr[np.argsort(order)]                          # now lcr[k] is loop closure lc_index[k]
-    inl = np.nonzero(R.inlier)[0]
+    """Steps 1–5 of the module docstring on ``graph`` from dead reckoning (ids, p0)."""
+    folded = _Folded(graph, ids, p0, lc_index, cfg)
     L = len(lc_index)
-    iterations = 0
-
-    def solve(mask, kernel="none", start=None, quick=False):
-        nonlocal iterations
-        fg = R.factor_graph(lcr[mask], kernel)
-        res, it = _lm(fg, to_values(R.key_ids, R.dead[R.key] if start is None else start),
-                      *((cfg.check_iterations, cfg.check_tol) if quick else ()))
-        iterations += it
-        return values_to_array(res)
-
-    def total(kp, mask):
-        return float(R.residual2(kp, np.concatenate([inl, lcr[mask]])).sum())
-
     if L == 0:
         return Verified(p0, np.zeros(0, bool), 0, 1.0, np.zeros(0, int), 0, p0, np.zeros(0, bool))
-    kp = solve(np.ones(L, bool), cfg.kernel, quick=True)
-    r2 = R.residual2(kp, lcr)
-    from ..backend import noise
-
-    c = noise.KERNEL_DEFAULTS[cfg.kernel]
-    trusted = r2 <= c * c  # Cauchy weight ≥ 0.5
-    s = min(1.0, float(np.median(r2[trusted]) / CHI2_3_MEDIAN)) if trusted.any() else 1.0
+    kp = folded.solve(np.ones(L, bool), cfg.kernel, quick=True)
+    r2 = folded.residual2(kp)
+    trusted, s = _trusted_scale(r2, cfg.kernel)
     # family-wise: with L tests, a 1 − α/L quantile wrongly rejects α inliers in expectation (α = 1 − P_GATE)
     gate = chi2_isf((1 - P_GATE) / L, 3) * s
     accepted = r2 <= gate
-    robust_poses, robust_accepted = R.expand(kp), trusted
+    robust_poses, robust_accepted = folded.R.expand(kp), trusted
+    accepted, kp = _regate(folded, kp, accepted, gate)
+    labels = (loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
+              if cfg.check_rounds > 0 else np.arange(L))
+    accepted, kp, dropped = _group_check(folded, kp, accepted, labels, s)
+    return Verified(folded.R.expand(kp), accepted, folded.iterations, s, labels, dropped, robust_poses,
+                    robust_accepted)
+
+
+class _Folded:
+    """The folded graph (step 1) with its loop closures in ``lc_index`` order, solved on subsets of them;
+    counts the LM iterations spent."""
+
+    def __init__(self, graph, ids, p0, lc_index, cfg: VerifyConfig):
+        self.R = R = reduce_graph(graph, (ids, p0))
+        lcr = np.nonzero(~R.inlier)[0]                       # reduced-edge positions of the loop closures
+        order = np.searchsorted(lc_index, R.edge_index[lcr])  # … and their positions in lc_index
+        self.lcr = lcr[np.argsort(order)]                     # now lcr[k] is loop closure lc_index[k]
+        self.inl = np.nonzero(R.inlier)[0]
+        self.cfg = cfg
+        self.iterations = 0
+
+    def solve(self, mask, kernel="none", start=None, quick=False) -> np.ndarray:
+        """Key poses with odometry + the loop closures in ``mask``; ``quick``: the reduced LM budget."""
+        from .solve import to_values, values_to_array
+
+        R, cfg = self.R, self.cfg
+        fg = R.factor_graph(self.lcr[mask], kernel)
+        res, it = _lm(fg, to_values(R.key_ids, R.dead[R.key] if start is None else start),
+                      *((cfg.check_iterations, cfg.check_tol) if quick else ()))
+        self.iterations += it
+        return values_to_array(res)
+
+    def residual2(self, kp) -> np.ndarray:
+        """Squared whitened residual of every loop closure at key poses ``kp``."""
+        return self.R.residual2(kp, self.lcr)
+
+    def total(self, kp, mask) -> float:
+        """Total χ² of odometry + the loop closures in ``mask`` at key poses ``kp``."""
+        return float(self.R.residual2(kp, np.concatenate([self.inl, self.lcr[mask]])).sum())
+
+
+def _trusted_scale(r2: np.ndarray, kernel: str) -> tuple[np.ndarray, float]:
+    """(loop closures the robust stage trusts (kernel weight ≥ 0.5), their scale s capped at 1)."""
+    from ..backend import noise
+
+    c = noise.KERNEL_DEFAULTS[kernel]
+    trusted = r2 <= c * c  # Cauchy weight ≥ 0.5
+    s = min(1.0, float(np.median(r2[trusted]) / CHI2_3_MEDIAN)) if trusted.any() else 1.0
+    return trusted, s
+
+
+def _regate(folded: _Folded, kp, accepted, gate: float):
+    """Step 4: least squares on the accepted set, re-gated until stable; excluded near misses are
+    re-tested inside the fit. Returns (accepted, key poses)."""
+    cfg = folded.cfg
     tried = accepted.copy()
     for _ in range(cfg.max_rounds):
-        kp = solve(accepted, start=kp)
-        r2 = R.residual2(kp, lcr)
+        kp = folded.solve(accepted, start=kp)
+        r2 = folded.residual2(kp)
         candidates = ~tried & (r2 <= cfg.leverage_band * gate)
         drop = accepted & (r2 > gate)
         if not candidates.any() and not drop.any():
             break
         tried |= candidates
         accepted = (accepted & ~drop) | candidates
-    labels = (loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
-              if cfg.check_rounds > 0 else np.arange(L))
+    return accepted, kp
+
+
+def _group_check(folded: _Folded, kp, accepted, labels, s: float):
+    """Step 5: per round, drop the group whose removal lowers the total χ² most beyond χ²_{3k}(99 %) · s.
+    Returns (accepted, key poses, groups dropped)."""
+    cfg = folded.cfg
     dropped = 0
     n_groups = max(1, len(np.unique(labels[accepted])))
-    F = total(kp, accepted)
+    F = folded.total(kp, accepted)
     for _ in range(cfg.check_rounds):
         if not accepted.any():
             break
         worst, worst_excess, worst_kp = None, 0.0, None
-        r2 = R.residual2(kp, lcr)
+        r2 = folded.residual2(kp)
         live = np.unique(labels[accepted])
         per_dof = np.array([r2[accepted & (labels == gl)].mean() for gl in live])
         for gl in live[np.argsort(-per_dof)][:cfg.check_groups]:
             members = accepted & (labels == gl)
             without = accepted & ~members
-            k2 = solve(without, start=kp, quick=True)
-            excess = (F - total(k2, without)) / (chi2_isf((1 - P_GATE) / n_groups, 3 * members.sum()) * s)
+            k2 = folded.solve(without, start=kp, quick=True)
+            excess = (F - folded.total(k2, without)) / (chi2_isf((1 - P_GATE) / n_groups, 3 * members.sum()) * s)
             if excess > 1.0 and excess > worst_excess:
                 worst, worst_excess, worst_kp = gl, excess, k2
         if worst is None:
             break
         accepted &= labels != worst
-        kp = solve(accepted, start=worst_kp)
-        F = total(kp, accepted)
+        kp = folded.solve(accepted, start=worst_kp)
+        F = folded.total(kp, accepted)
         dropped += 1
-    return Verified(R.expand(kp), accepted, iterations, s, labels, dropped, robust_poses, robust_accepted)
+    return accepted, kp, dropped
 
 
 def normalised_chi2(graph, ids, poses, accepted, lc_index) -> float:
@@ -167,7 +205,6 @@ def normalised_chi2(graph, ids, poses, accepted, lc_index) -> float:
 def auto_inlier_threshold(graph, ids, p0, lc_index, kernel: str = "cauchy") -> float:
     """GNC inlier threshold on r² from the graph's own residuals: χ²₃(1 − α/L) · s, with s the scale of
     the loop closures a robust pilot (Cauchy on the folded graph) trusts, capped at 1 as for the gates."""
-    from ..backend import noise
     from .solve import to_values, values_to_array
 
     L = len(lc_index)
@@ -177,7 +214,5 @@ def auto_inlier_threshold(graph, ids, p0, lc_index, kernel: str = "cauchy") -> f
     lcr = np.nonzero(~R.inlier)[0]
     res, _ = _lm(R.factor_graph(lcr, kernel), to_values(R.key_ids, R.dead[R.key]), 30, 1e-3)
     r2 = R.residual2(values_to_array(res), lcr)
-    c = noise.KERNEL_DEFAULTS[kernel]
-    trusted = r2 <= c * c
-    s = min(1.0, float(np.median(r2[trusted]) / CHI2_3_MEDIAN)) if trusted.any() else 1.0
+    _trusted, s = _trusted_scale(r2, kernel)
     return chi2_isf((1 - P_GATE) / L, 3) * s
