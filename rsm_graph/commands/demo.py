@@ -82,22 +82,18 @@ def _finite(d: dict) -> dict:
 
 def main(args) -> int:
     import sys
-    from dataclasses import replace
 
     import numpy as np
 
     from .. import se2
-    from ..atomic import atomic_directory, check_replaceable, write_json
+    from ..atomic import check_replaceable
     from ..errors import InputError
-    from ..io.occupancy import build_grid, plan_grid
-    from ..io.plot import plot_trajectory_png
     from ..io.relations import read_relations
     from ..io.scans import read_scans
-    from ..io.tum import read_tum, write_tum
-    from ..pipeline import load_config, run_pipeline, write_outputs
-    from ..sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory, score_trajectory
+    from ..io.tum import read_tum
+    from ..pipeline import load_config
+    from ..sim.evaluate import score_trajectory
     from ..sim.simulate import read_labels
-    from ..workers import spawn_pool
 
     log = Path(args.log)
     if not log.exists():
@@ -113,8 +109,41 @@ def main(args) -> int:
     stamps = np.array([s.stamp for s in scans])
     if len(label_stamps) != len(scans) or np.abs(label_stamps - stamps).max() > 1e-3:
         raise InputError(paths["labels"], "the mover labels do not belong to this log's scans")
+    result, base, detection, persistence_only = _run_both(args, log, config, scans, labels)
 
-    # the baseline runs in a second process while this one runs the robust default (2 cores: half the time)
+    scores = {}
+    if all(s.odom is not None for s in scans):
+        odometry = np.array([se2.compose(s.odom_xyt(), se2.from_pose2(s.laser_offset)) for s in scans])
+        scores["odometry only"] = score_trajectory(stamps, odometry, gt_stamps, gt, relations)
+    scores["robust default"] = score_trajectory(result.stamps, result.poses, gt_stamps, gt, relations)
+    trajectories = {}
+    if base is not None:
+        scores["L2, no edge policy"] = score_trajectory(base[0], base[1], gt_stamps, gt, relations)
+        trajectories["L2, no edge policy"] = base[1]
+    # the robust estimate is drawn last: where it agrees with the ground truth it must still be visible
+    trajectories = {"ground truth": gt, **trajectories, "robust default": result.poses}
+    out = Path(args.out)
+    summary = {"log": str(log), "scores": scores,
+               "dynamic_points": _finite({**detection.__dict__, "f1": detection.f1()}),
+               "dynamic_points_persistence_filter": _finite({**persistence_only.__dict__,
+                                                             "f1": persistence_only.f1()}),
+               "baseline_overrides": None}
+    notes = _write_demo(out, inputs, result, base, trajectories, summary, log)
+    print("\n".join(_summary_lines(result.report, scores, detection, persistence_only, out)))
+    for note in notes:
+        print(f"warning: {note}", file=sys.stderr)
+    return 0
+
+
+def _run_both(args, log, config, scans, labels):
+    """The robust default run here and, unless --no-baseline, the plain baseline in a second process at the
+    same time (2 cores: half the time); then the dynamic-point scores of the robust run."""
+    import sys
+
+    from ..pipeline import run_pipeline
+    from ..sim.evaluate import BASELINE_OVERRIDES, dynamic_detection, run_trajectory
+    from ..workers import spawn_pool
+
     pool = baseline = base = None
     if not args.no_baseline:
         pool = spawn_pool(1)
@@ -133,24 +162,25 @@ def main(args) -> int:
         if pool is not None:
             pool.terminate()  # an error or Ctrl-C in this process must not wait for the baseline run
             pool.join()
+    return result, base, detection, persistence_only
 
-    scores = {}
-    if all(s.odom is not None for s in scans):
-        odometry = np.array([se2.compose(s.odom_xyt(), se2.from_pose2(s.laser_offset)) for s in scans])
-        scores["odometry only"] = score_trajectory(stamps, odometry, gt_stamps, gt, relations)
-    scores["robust default"] = score_trajectory(result.stamps, result.poses, gt_stamps, gt, relations)
-    trajectories = {}
-    if base is not None:
-        scores["L2, no edge policy"] = score_trajectory(base[0], base[1], gt_stamps, gt, relations)
-        trajectories["L2, no edge policy"] = base[1]
-    # the robust estimate is drawn last: where it agrees with the ground truth it must still be visible
-    trajectories = {"ground truth": gt, **trajectories, "robust default": result.poses}
 
-    out = Path(args.out)
-    # our own trajectory.png (ground truth and both estimates) replaces the run's
-    no_png = replace(result, config=replace(result.config, output=replace(result.config.output, png=False)))
+def _write_demo(out, inputs, result, base, trajectories, summary, log) -> list:
+    """The demo's output folder: the run's files, the baseline's trajectory, a trajectory.png with the
+    ground truth and both estimates (replacing the run's), demo.json; returns the run's warnings."""
+    from dataclasses import replace
+
+    from ..atomic import atomic_directory, write_json
+    from ..io.occupancy import build_grid, plan_grid
+    from ..io.plot import plot_trajectory_png
+    from ..io.tum import write_tum
+    from ..pipeline import write_outputs
+    from ..sim.evaluate import BASELINE_OVERRIDES
+
+    config = result.config
+    no_png = replace(result, config=replace(config, output=replace(config.output, png=False)))
+    notes: list[str] = []
     with atomic_directory(out, "demo", inputs=inputs) as tmp:
-        notes: list[str] = []
         write_outputs(no_png, tmp, notes=notes)
         if base is not None:
             write_tum(tmp / "trajectory_l2.tum", base[0], base[1])
@@ -162,13 +192,6 @@ def main(args) -> int:
         plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories=trajectories,
                             loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
                             title=f"rsm-graph demo: {log.name}, ground truth and estimates")
-        summary = {"log": str(log), "scores": scores,
-                   "dynamic_points": _finite({**detection.__dict__, "f1": detection.f1()}),
-                   "dynamic_points_persistence_filter": _finite({**persistence_only.__dict__,
-                                                                 "f1": persistence_only.f1()}),
-                   "baseline_overrides": BASELINE_OVERRIDES if base is not None else None}
-        write_json(tmp / "demo.json", summary)
-    print("\n".join(_summary_lines(result.report, scores, detection, persistence_only, out)))
-    for note in notes:
-        print(f"warning: {note}", file=sys.stderr)
-    return 0
+        write_json(tmp / "demo.json", dict(summary, baseline_overrides=BASELINE_OVERRIDES if base is not None
+                                           else None))
+    return notes

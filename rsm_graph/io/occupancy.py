@@ -222,30 +222,38 @@ def plan_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "ba
     full = _cells(lo, hi, resolution, margin)
     floor = float(np.median(rng)) if len(rng) else 0.0
     top = float(rng.max()) if len(rng) else 0.0
-    if floor > 0 and _cells(*extent(floor), resolution, margin) <= max_cells:
-        a, b = floor, top  # the longest range that fits, to a centimetre
-        while b - a > 0.01:
-            mid = 0.5 * (a + b)
-            a, b = (mid, b) if _cells(*extent(mid), resolution, margin) <= max_cells else (a, mid)
-        limit = math.floor(a * 100) / 100
+    def fits(limit, res=resolution):
+        return _cells(*extent(limit), res, margin) <= max_cells
+
+    if floor > 0 and fits(floor):
+        limit = _longest_fitting(fits, floor, top)
         return GridPlan(resolution, limit if max_range is None else min(limit, max_range),
                         f"the map's rays span {size} ({full} cells at {resolution:g} m, more than {max_cells}): "
                         f"map rays clipped at {limit:g} m (beam ranges: median {floor:.2f} m, max {top:.2f} m)")
-    def factor(limit):
-        lo, hi = extent(limit)
-        k = max(2, int(math.sqrt(_cells(lo, hi, resolution, margin) / max_cells)))
-        while _cells(lo, hi, resolution * k, margin) > max_cells:
-            k += 1
-        return k
-
     # the trajectory itself spans too much: coarser cells, with the rays clipped at the median beam range
     # only where that saves a resolution step (otherwise every ray is kept)
-    k, limit = factor(None), None
-    if floor > 0 and factor(floor) < k:
-        k, limit = factor(floor), floor
+    k, limit = _coarsening(fits, extent(None), resolution, margin, max_cells), None
+    if floor > 0 and _coarsening(fits, extent(floor), resolution, margin, max_cells, floor) < k:
+        k, limit = _coarsening(fits, extent(floor), resolution, margin, max_cells, floor), floor
     res = round(resolution * k, 9)
     clip = f", map rays clipped at the median beam range {floor:.2f} m" if limit is not None else ""
     if max_range is not None:
         limit = max_range if limit is None else min(limit, max_range)
     return GridPlan(res, limit, f"the map's rays span {size} ({full} cells at {resolution:g} m, more than "
                                 f"{max_cells}): map resolution coarsened to {res:g} m{clip}")
+
+
+def _longest_fitting(fits, a: float, b: float) -> float:
+    """The longest ray range in [a, b] (``fits(a)`` holds) whose grid fits, to a centimetre, rounded down."""
+    while b - a > 0.01:
+        mid = 0.5 * (a + b)
+        a, b = (mid, b) if fits(mid) else (a, mid)
+    return math.floor(a * 100) / 100
+
+
+def _coarsening(fits, bounds, resolution: float, margin: float, max_cells: int, limit=None) -> int:
+    """The smallest integer factor k ≥ 2 by which the cells must grow for the grid of ``bounds`` to fit."""
+    k = max(2, int(math.sqrt(_cells(*bounds, resolution, margin) / max_cells)))
+    while not fits(limit, resolution * k):
+        k += 1
+    return k
