@@ -42,36 +42,7 @@ def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
             from .io.labels import labels_bytes
 
             write_bytes(tmp / "labels.npz", labels_bytes(result.stamps, result.labels))
-        out = result.config.output
-        grid = None
-        if out.map or out.png:
-            try:
-                grid, note = _grid(result)
-                if note:
-                    warnings.append(note)
-            except (MemoryError, ValueError, OSError) as exc:
-                if out.map:
-                    missing += [{"file": n, "reason": str(exc)} for n in ("map.pgm", "map.yaml")]
-                    warnings.append(f"map.pgm and map.yaml not written: {exc}")
-            if out.map and grid is not None:
-                from .io.mapfile import write_map
-
-                try:
-                    write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
-                except OSError as exc:
-                    missing += [{"file": n, "reason": str(exc)} for n in ("map.pgm", "map.yaml")]
-                    warnings.append(f"map.pgm and map.yaml not written: {exc}")
-        if out.png:
-            from .io.plot import plot_trajectory_png
-
-            kf = result.keyframe_poses
-            try:
-                plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories={"estimate": result.poses},
-                                    loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
-                                    title=Path(result.report.log or "run").name)
-            except (MemoryError, ValueError, OSError) as exc:
-                missing.append({"file": "trajectory.png", "reason": str(exc)})
-                warnings.append(f"trajectory.png not written: {exc}")
+        _write_optional(result, tmp, warnings, missing)
         report = result.report
         report = dataclasses.replace(report, timings_s=dict(report.timings_s,
                                                             outputs=round(time.perf_counter() - t0, 4)),
@@ -97,3 +68,37 @@ def _grid(result):
     grid = build_grid(result.keyframe_poses, scans, resolution=plan.resolution, frame="laser",
                       max_range=plan.max_range, hit_masks=masks)
     return grid, plan.note
+
+
+def _write_optional(result, tmp: Path, warnings: list, missing: list) -> None:
+    """map.pgm/.yaml and trajectory.png: what cannot be written is added to ``missing`` and ``warnings``."""
+    out = result.config.output
+    grid = None
+    if out.map or out.png:
+        try:
+            grid, note = _grid(result)
+            if note:
+                warnings.append(note)
+        except (MemoryError, ValueError, OSError) as exc:
+            if out.map:
+                missing += [{"file": n, "reason": str(exc)} for n in ("map.pgm", "map.yaml")]
+                warnings.append(f"map.pgm and map.yaml not written: {exc}")
+        if out.map and grid is not None:
+            from .io.mapfile import write_map
+
+            try:
+                write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
+            except OSError as exc:
+                missing += [{"file": n, "reason": str(exc)} for n in ("map.pgm", "map.yaml")]
+                warnings.append(f"map.pgm and map.yaml not written: {exc}")
+    if out.png:
+        from .io.plot import plot_trajectory_png
+
+        kf = result.keyframe_poses
+        try:
+            plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories={"estimate": result.poses},
+                                loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
+                                title=Path(result.report.log or "run").name)
+        except (MemoryError, ValueError, OSError) as exc:
+            missing.append({"file": "trajectory.png", "reason": str(exc)})
+            warnings.append(f"trajectory.png not written: {exc}")

@@ -62,18 +62,7 @@ def main(args) -> int:
                        f"(log stamps {span[0]:.3f} to {span[1]:.3f}; trajectory stamps {float(stamps[0]):.3f} to "
                        f"{float(stamps[-1]):.3f})")
     kw = dict(frame=args.frame, scan_step=args.scan_step, beam_step=args.beam_step)
-    masks = None
-    if args.static:
-        from .. import se2
-        from ..config import PipelineConfig
-        from ..tracking.dynamics import label_scans
-
-        p = np.array(used_poses)
-        lasers = p if args.frame == "laser" else np.array([se2.compose(q, s.laser_offset)
-                                                           for q, s in zip(p, used_scans)])
-        d = PipelineConfig().dynamics
-        masks = [~m for m in label_scans(used_scans, lasers, PipelineConfig().matcher.persistence,
-                                         d.window, d.stride)]
+    masks = _static_masks(used_scans, np.array(used_poses), args.frame) if args.static else None
     plan = plan_grid(np.array(used_poses), used_scans, resolution=args.resolution, max_range=args.max_range, **kw)
     grid = build_grid(np.array(used_poses), used_scans, resolution=plan.resolution, max_range=plan.max_range,
                       hit_masks=masks, **kw)
@@ -90,3 +79,16 @@ def main(args) -> int:
     if plan.note:
         print(f"warning: {plan.note}", file=sys.stderr)
     return 0
+
+
+def _static_masks(scans, poses, frame: str) -> list:
+    """Per scan, True for the beams temporal persistence labels static (the pipeline's default test)."""
+    import numpy as np
+
+    from .. import se2
+    from ..config import PipelineConfig
+    from ..tracking.dynamics import label_scans
+
+    lasers = poses if frame == "laser" else np.array([se2.compose(q, s.laser_offset) for q, s in zip(poses, scans)])
+    d = PipelineConfig()
+    return [~m for m in label_scans(scans, lasers, d.matcher.persistence, d.dynamics.window, d.dynamics.stride)]

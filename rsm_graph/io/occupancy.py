@@ -91,6 +91,22 @@ def _ray_ends(poses, scans, frame, beam_step, max_range, no_return_free, hit_mas
     return out
 
 
+def _checked_masks(poses, scans, frame, resolution, scan_step, beam_step, hit_masks):
+    """build_grid's arguments checked; the hit masks of the scans it uses (every ``scan_step``-th)."""
+    if len(poses) != len(scans):
+        raise ValueError(f"build_grid: {len(poses)} poses for {len(scans)} scans")
+    if frame not in ("base", "laser"):
+        raise ValueError(f"build_grid: frame must be 'base' or 'laser', not {frame!r}")
+    if not resolution > 0 or scan_step < 1 or beam_step < 1:
+        raise ValueError("build_grid: resolution must be > 0 and the steps >= 1")
+    if hit_masks is None:
+        return None
+    hit_masks = list(hit_masks)
+    if len(hit_masks) != len(scans):
+        raise ValueError(f"build_grid: {len(hit_masks)} hit masks for {len(scans)} scans")
+    return hit_masks[::scan_step]
+
+
 def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "base", scan_step: int = 1,
                beam_step: int = 1, max_range: float | None = None, no_return_free: bool = False,
                margin: float = 1.0, l_occ: float = L_OCC, l_free: float = L_FREE,
@@ -103,17 +119,7 @@ def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "b
     body's return) still clears the cells its ray crosses but marks no cell occupied.
     """
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-    if len(poses) != len(scans):
-        raise ValueError(f"build_grid: {len(poses)} poses for {len(scans)} scans")
-    if frame not in ("base", "laser"):
-        raise ValueError(f"build_grid: frame must be 'base' or 'laser', not {frame!r}")
-    if not resolution > 0 or scan_step < 1 or beam_step < 1:
-        raise ValueError("build_grid: resolution must be > 0 and the steps >= 1")
-    if hit_masks is not None:
-        hit_masks = list(hit_masks)
-        if len(hit_masks) != len(scans):
-            raise ValueError(f"build_grid: {len(hit_masks)} hit masks for {len(scans)} scans")
-        hit_masks = hit_masks[::scan_step]
+    hit_masks = _checked_masks(poses, scans, frame, resolution, scan_step, beam_step, hit_masks)
     rays = _ray_ends(poses[::scan_step], list(scans)[::scan_step], frame, beam_step, max_range, no_return_free,
                      hit_masks)
     if not rays:
