@@ -260,13 +260,21 @@ def _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, cfg: Scree
         gate = robust_fence2(r2[accepted], cfg.fence_k)
         # An excluded edge is not fitted, so its residual is inflated relative to the included ones
         # (by up to 1/(1-h)² for leverage h): near misses are judged again *inside* the fit.
-        candidates = ~tried & (r2 <= cfg.leverage_band * gate)
-        drop = accepted & (r2 > gate)
-        if not candidates.any() and not drop.any():
+        accepted, tried, settled = regate(accepted, tried, r2, gate, cfg.leverage_band)
+        if settled:
             break
-        tried |= candidates
-        accepted = (accepted & ~drop) | candidates
     return poses, iterations, accepted
+
+
+def regate(accepted, tried, r2, gate: float, band: float):
+    """One round of the χ² gate on loop-closure residuals ``r2``: accepted edges beyond ``gate`` drop out,
+    untried ones within ``band`` × gate come in (an excluded edge is not fitted, so its residual is inflated
+    relative to the included ones). Returns (accepted, tried, settled: nothing changed)."""
+    candidates = ~tried & (r2 <= band * gate)
+    drop = accepted & (r2 > gate)
+    if not candidates.any() and not drop.any():
+        return accepted, tried, True
+    return (accepted & ~drop) | candidates, tried | candidates, False
 
 
 def robust_fence2(r2: np.ndarray, k: float = 5.0) -> float:

@@ -142,17 +142,16 @@ def _trusted_scale(r2: np.ndarray, kernel: str) -> tuple[np.ndarray, float]:
 def _regate(folded: _Folded, kp, accepted, gate: float):
     """Step 4: least squares on the accepted set, re-gated until stable; excluded near misses are
     re-tested inside the fit. Returns (accepted, key poses)."""
+    from .solve import regate
+
     cfg = folded.cfg
     tried = accepted.copy()
     for _ in range(cfg.max_rounds):
         kp = folded.solve(accepted, start=kp)
         r2 = folded.residual2(kp)
-        candidates = ~tried & (r2 <= cfg.leverage_band * gate)
-        drop = accepted & (r2 > gate)
-        if not candidates.any() and not drop.any():
+        accepted, tried, settled = regate(accepted, tried, r2, gate, cfg.leverage_band)
+        if settled:
             break
-        tried |= candidates
-        accepted = (accepted & ~drop) | candidates
     return accepted, kp
 
 
