@@ -25,7 +25,8 @@ def test_innovation_chi2_is_the_mahalanobis_norm_of_the_difference():
 
 def test_a_match_far_from_sound_odometry_with_a_passable_ratio_yields_the_odometry():
     # the hospital corridor: odometry 0.2 m ahead, the best inlier ratio 1.9 m and 49° away
-    wrong = Candidate(np.array([1.9, 0.4, np.radians(49)]), TIGHT, 0.7)
+    passable = MotionPriorConfig().override_inlier_ratio - 0.05
+    wrong = Candidate(np.array([1.9, 0.4, np.radians(49)]), TIGHT, passable)
     choice = choose([wrong], PRIOR, ODOM_COV)
     assert choice.index is None and choice.reason == "prior"
     # without the prior (no odometry) the same candidate would be taken: the rule, not the matcher, decides
@@ -33,8 +34,9 @@ def test_a_match_far_from_sound_odometry_with_a_passable_ratio_yields_the_odomet
 
 
 def test_a_consistent_candidate_beats_a_better_ratio_that_contradicts_the_odometry():
-    right = Candidate(np.array([0.21, 0.01, 0.005]), TIGHT, 0.6)
-    wrong = Candidate(np.array([0.2, 0.0, np.radians(91)]), TIGHT, 0.75)
+    # fhw at 296.9 s: the wrong alignment has the higher ratio, but not by a clear margin over a strong bar
+    right = Candidate(np.array([0.21, 0.01, 0.005]), TIGHT, 0.62)
+    wrong = Candidate(np.array([0.2, 0.0, np.radians(91)]), TIGHT, 0.65)
     choice = choose([right, wrong], PRIOR, ODOM_COV)
     assert choice.index == 0 and choice.reason == "consistent"
 
