@@ -46,7 +46,7 @@ edge_policy:
 motion_prior:
   enabled: true
   gate_probability: 0.999
-  override_inlier_ratio: 0.8
+  override_inlier_ratio: 0.6
   ambiguity_margin: 0.05
 loop_closure:
   enabled: true

@@ -38,7 +38,7 @@ class MotionPriorConfig:
              "ratio wins)"))
     gate_probability: float = field(default=0.999, metadata=dict(
         min=0.5, max=0.999999, help="χ² (3 dof) probability of the gate on a candidate's innovation"))
-    override_inlier_ratio: float = field(default=0.8, metadata=dict(
+    override_inlier_ratio: float = field(default=0.6, metadata=dict(
         min=0.0, max=1.0, help="inlier ratio a match contradicting the odometry needs to overrule it"))
     ambiguity_margin: float = field(default=0.05, metadata=dict(
         min=0.0, max=1.0, help="a second optimum within this inlier ratio of the best makes the scans "
