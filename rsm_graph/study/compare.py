@@ -115,14 +115,7 @@ def compare(graph, methods=DEFAULT_METHODS, truth: dict | None = None, specs=(),
         "acceptance_rule": ACCEPTANCE_RULE,
         "kernels": [],
     }
-    for m in methods:
-        sol = solve(g, m)  # seconds include building the GTSAM graph and the initial estimate
-        res = dataclasses.asdict(evaluate(sol, reference, is_outlier_lc, m.label, method_constant(m)))
-        report["kernels"].append(res)
-        if on_result:
-            on_result(res)
-    report["seconds_total"] = time.perf_counter() - t0
-    return report
+    return _run_methods(report, g, methods, reference, is_outlier_lc, on_result, t0)
 
 
 def compare_as_given(graph, methods, truth: dict | None, on_result=None) -> dict:
@@ -155,9 +148,16 @@ def compare_as_given(graph, methods, truth: dict | None, on_result=None) -> dict
         "acceptance_rule": ACCEPTANCE_RULE,
         "kernels": [],
     }
+    return _run_methods(report, graph, methods, reference, None, on_result, t0)
+
+
+def _run_methods(report: dict, graph, methods, reference, is_outlier_lc, on_result, t0: float) -> dict:
+    """Solve ``graph`` with every method, score each against ``reference`` into ``report["kernels"]``
+    (``on_result`` sees each row as it comes); the seconds include building the GTSAM graph and the
+    initial estimate."""
     for m in methods:
         sol = solve(graph, m)
-        res = dataclasses.asdict(evaluate(sol, reference, None, m.label, method_constant(m)))
+        res = dataclasses.asdict(evaluate(sol, reference, is_outlier_lc, m.label, method_constant(m)))
         report["kernels"].append(res)
         if on_result:
             on_result(res)

@@ -24,6 +24,7 @@ Without odometry there is no prior and the best inlier ratio wins, as before.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,19 +64,21 @@ class Choice:
     chi2: float         # the taken (or, for "prior", the best) candidate's innovation χ²
 
 
+@functools.lru_cache(maxsize=None)
 def gate(probability: float) -> float:
-    """The χ²(3) gate at ``probability``."""
+    """The χ²(3) gate at ``probability`` (cached: it is asked for twice per scan)."""
     from .. import chi2
 
     return chi2.upper_quantile(1.0 - probability, 3)
 
 
 def innovation_chi2(pose, covariance, prior, prior_covariance) -> float:
-    """νᵀ(Σ_o + C)⁻¹ν with ν = Log(prior⁻¹ ∘ pose)."""
-    nu = se2.log(se2.between(np.asarray(prior, float), np.asarray(pose, float)))
+    """νᵀ(Σ_o + C)⁻¹ν with ν = Log(prior⁻¹ ∘ pose); inf when the summed covariance is singular."""
+    from .. import chi2
+
     s = np.asarray(covariance, float) + np.asarray(prior_covariance, float)
     try:
-        return float(nu @ np.linalg.solve(s, nu))
+        return chi2.mahalanobis2(np.asarray(prior, float), np.asarray(pose, float), s)
     except np.linalg.LinAlgError:
         return float("inf")
 
