@@ -21,6 +21,7 @@ COMMANDS = {
     "run": "run",
     "eval": "eval",
     "info": "info",
+    "export": "export",
     "export-odometry": "export_odometry",
     "map": "map",
     "calibrate": "calibrate",

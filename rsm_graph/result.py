@@ -113,6 +113,7 @@ class RunReport:
     warnings: tuple = ()  # departures from the configured outputs (an adapted map, a file not written)
     missing_outputs: tuple = ()  # ({"file": name, "reason": why}, ...) optional files that could not be written
     dynamic_labels: dict | None = None  # {"scans", "valid_beams", "dynamic_beams"} of labels.npz (None: not labelled)
+    logs: tuple = ()  # absolute paths of the log(s) read, in reading order (what `rsm-graph export` reads again)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

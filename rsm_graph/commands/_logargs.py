@@ -20,8 +20,9 @@ def check_numbers(**options) -> None:
             raise RsmError(f"{flag} must be a finite number {'>= 0' if zero else '> 0'}, got {value!r}")
 
 
-def add_log_arguments(parser, log_help: str = "scan log: CARMEN .clf/.log[.gz], ROS1 .bag, ROS2 bag folder or .mcap") -> None:
-    parser.add_argument("log", metavar="LOG", help=log_help)
+def add_log_arguments(parser, log_help: str = "scan log: CARMEN .clf/.log[.gz], ROS1 .bag, ROS2 bag folder or .mcap",
+                      many: bool = False) -> None:
+    parser.add_argument("log", metavar="LOG", help=log_help, nargs="+" if many else None)
     parser.add_argument("--scan-topic", metavar="TOPIC",
                         help="LaserScan topic of a bag, or CARMEN laser message (FLASER, ROBOTLASER1, RAWLASER1, "
                              "...); found automatically when unambiguous")

@@ -11,7 +11,9 @@ DESCRIPTION = (HELP + ". Each scan is placed at the trajectory pose with the nea
 
 def add_arguments(parser) -> None:
     add_log_arguments(parser)
-    parser.add_argument("trajectory", metavar="TRAJ.tum", help="poses for the scans (TUM), e.g. from `run`")
+    parser.add_argument("trajectory", metavar="TRAJ.tum", nargs="?",
+                        help="poses for the scans (TUM), e.g. from `run`; omitted: the laser poses the log's laser "
+                             "lines hold (a corrected CARMEN log, e.g. from `export --to carmen`)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced as a whole)")
     parser.add_argument("--resolution", type=float, default=0.05, metavar="M", help="cell size (m)")
     parser.add_argument("--frame", choices=("base", "laser"), default="base",
@@ -29,16 +31,12 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
-    import sys
     from pathlib import Path
 
     import numpy as np
 
-    from ..atomic import atomic_directory, check_replaceable
+    from ..atomic import check_replaceable
     from ..errors import RsmError
-    from ..io.mapfile import write_map
-    from ..io.occupancy import build_grid, plan_grid
-    from ..io.plot import plot_trajectory_png
     from ..io.tum import read_tum
     from ..metrics import nearest_index
 
@@ -47,6 +45,8 @@ def main(args) -> int:
         raise RsmError("--scan-step and --beam-step must be >= 1")
     inputs = (args.log, args.trajectory)
     check_replaceable(args.out, "map", inputs=inputs)  # before the (long) pass over the log
+    if args.trajectory is None:
+        return _map_log_poses(args)
     stamps, poses = read_tum(args.trajectory)
     reader = open_log(args)
     used_scans, used_poses, total, span = [], [], 0, [None, None]
@@ -61,14 +61,45 @@ def main(args) -> int:
         raise RsmError(f"no scan of {args.log} has a pose in {args.trajectory} within {args.tol:g} s "
                        f"(log stamps {span[0]:.3f} to {span[1]:.3f}; trajectory stamps {float(stamps[0]):.3f} to "
                        f"{float(stamps[-1]):.3f})")
-    kw = dict(frame=args.frame, scan_step=args.scan_step, beam_step=args.beam_step)
-    masks = _static_masks(used_scans, np.array(used_poses), args.frame) if args.static else None
-    plan = plan_grid(np.array(used_poses), used_scans, resolution=args.resolution, max_range=args.max_range, **kw)
-    grid = build_grid(np.array(used_poses), used_scans, resolution=plan.resolution, max_range=plan.max_range,
+    _write(args, reader, used_scans, np.array(used_poses), args.frame, total, Path(args.trajectory).name, poses)
+    return 0
+
+
+def _map_log_poses(args) -> int:
+    """The map from the laser poses stored in the log's own laser lines (a corrected log)."""
+    import numpy as np
+
+    from ..errors import InputError
+
+    reader = open_log(args)
+    scans = list(reader)
+    missing = sum(s.log_pose is None for s in scans)
+    if missing:
+        raise InputError(args.log, f"{missing} of {len(scans)} scans carry no laser pose in the log (bags and "
+                                   "RAWLASER lines have none); give a trajectory file")
+    poses = np.array([s.log_pose for s in scans])
+    _write(args, reader, scans, poses, "laser", len(scans), "log poses", poses)
+    return 0
+
+
+def _write(args, reader, used_scans, used_poses, frame, total, label, traj) -> None:
+    """Build the grid of ``used_scans`` at ``used_poses`` and write map.pgm/.yaml/.png atomically."""
+    import sys
+    from pathlib import Path
+
+    from ..atomic import atomic_directory
+    from ..io.mapfile import write_map
+    from ..io.occupancy import build_grid, plan_grid
+    from ..io.plot import plot_trajectory_png
+
+    kw = dict(frame=frame, scan_step=args.scan_step, beam_step=args.beam_step)
+    masks = _static_masks(used_scans, used_poses, frame) if args.static else None
+    plan = plan_grid(used_poses, used_scans, resolution=args.resolution, max_range=args.max_range, **kw)
+    grid = build_grid(used_poses, used_scans, resolution=plan.resolution, max_range=plan.max_range,
                       hit_masks=masks, **kw)
-    with atomic_directory(args.out, "map", inputs=inputs) as tmp:
+    with atomic_directory(args.out, "map", inputs=(args.log, args.trajectory)) as tmp:
         write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
-        plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={Path(args.trajectory).name: poses},
+        plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={label: traj},
                             title=args.title or Path(args.log).name)
     h, w = grid.shape
     print(f"map {w}x{h} cells at {plan.resolution:g} m from {len(used_scans)} of {total} scans "
@@ -78,7 +109,6 @@ def main(args) -> int:
         print(note, file=sys.stderr)
     if plan.note:
         print(f"warning: {plan.note}", file=sys.stderr)
-    return 0
 
 
 def _static_masks(scans, poses, frame: str) -> list:

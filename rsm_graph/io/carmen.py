@@ -291,7 +291,7 @@ def _pose_tuple(p):
 
 
 def carmen_lines(scans: Iterable[Scan], fmt: str = "ROBOTLASER1", host: str = "rsm_graph",
-                 range_decimals: int = 4, odometry=None) -> Iterator[str]:
+                 range_decimals: int | None = 4, odometry=None) -> Iterator[str]:
     """The lines of a CARMEN log for ``scans`` (see :func:`write_carmen`)."""
     fmt = fmt.upper()
     if fmt not in ("FLASER", "ROBOTLASER1"):
@@ -302,7 +302,7 @@ def carmen_lines(scans: Iterable[Scan], fmt: str = "ROBOTLASER1", host: str = "r
                                                np.asarray(odometry[1], float).reshape(-1, 3).tolist()))
     oi = 0
     first = True
-    rf = f"{{:.{range_decimals}f}}"
+    rf = "{!r}" if range_decimals is None else f"{{:.{range_decimals}f}}"
     for scan in scans:
         if first:
             first = False
@@ -348,14 +348,15 @@ def _check_flaser_geometry(scan: Scan) -> None:
 
 
 def write_carmen(path: str | os.PathLike, scans: Iterable[Scan], fmt: str = "ROBOTLASER1",
-                 host: str = "rsm_graph", range_decimals: int = 4, odometry=None) -> None:
+                 host: str = "rsm_graph", range_decimals: int | None = 4, odometry=None) -> None:
     """Write scans as a CARMEN log, atomically; gzipped (deterministic bytes: mtime 0, no name) when the
     path ends in ``.gz``.
 
     ``fmt='ROBOTLASER1'`` (default) keeps any beam geometry and the max range; ``'FLASER'`` is the old
     format (180° from −90°, spacing 180°/(n−1) only). The laser offset and max range of the first scan
     are written as PARAM lines. ``odometry=(stamps, poses (N, 3))`` adds ODOM lines in stamp order.
-    Ranges are written with ``range_decimals`` decimals (CARMEN logs use 2–3); stamps and poses exactly.
+    Ranges are written with ``range_decimals`` decimals (CARMEN logs use 2–3; None: exactly, as stamps and
+    poses are).
     """
     text_lines = carmen_lines(scans, fmt=fmt, host=host, range_decimals=range_decimals, odometry=odometry)
     gz = str(path).endswith(".gz")
