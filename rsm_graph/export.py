@@ -61,6 +61,8 @@ def open_run(run_dir, logs=None) -> RunRecord:
     if not run_dir.is_dir():
         raise UsageError(f"{run_dir}: no such run folder")
     report_path = run_dir / "report.json"
+    if report_path.is_file() and (run_dir / "session_1").is_dir() and not (run_dir / "trajectory.tum").is_file():
+        raise UsageError(f"{run_dir}: a run of several sessions; export one of its session_K folders")
     for name in ("report.json", "trajectory.tum"):
         if not (run_dir / name).is_file():
             raise UsageError(f"{run_dir}: not the output folder of `rsm-graph run` (no {name})")

@@ -108,7 +108,11 @@ def test_separate_sessions_are_linked_without_a_guess_and_an_unrelated_one_is_re
         ref.append(log.laser_truth())
     joint = ate(np.vstack(est), np.vstack(ref))
     alone = ate(est[0], ref[0])
-    assert joint.rmse < 1.5 * alone.rmse + 0.005, (joint.rmse, alone.rmse)
+    assert joint.rmse < 1.5 * alone.rmse, (joint.rmse, alone.rmse)
     # the unlinked session keeps its own (odometry) frame: its first pose is its restarted odometry's
     t3, p3 = read_tum(out / "session_3" / "trajectory.tum")
     assert np.allclose(p3[0], read_scans(logs[2]).__next__().laser_odom(), atol=1e-9)
+    # export: a session folder is an ordinary run folder; the many-session folder says so
+    assert cli.main(["export", str(out), str(tmp_path / "x.csv"), "--to", "csv"]) != 0
+    assert "export one of its session_K folders" in capsys.readouterr().err
+    assert cli.main(["export", str(out / "session_2"), str(tmp_path / "s2.csv"), "--to", "csv"]) == 0
