@@ -116,3 +116,12 @@ def test_separate_sessions_are_linked_without_a_guess_and_an_unrelated_one_is_re
     assert cli.main(["export", str(out), str(tmp_path / "x.csv"), "--to", "csv"]) != 0
     assert "export one of its session_K folders" in capsys.readouterr().err
     assert cli.main(["export", str(out / "session_2"), str(tmp_path / "s2.csv"), "--to", "csv"]) == 0
+
+
+def test_queries_are_tried_spread_over_the_session():
+    from rsm_graph.backend.place_search import spread_order
+
+    for n in (1, 2, 7, 16, 33):
+        order = spread_order(n)
+        assert sorted(order) == list(range(n))
+    assert spread_order(9)[:3] == [0, 8, 4]
