@@ -218,8 +218,28 @@ def calibrate_table(entry: dict) -> str:
                       "local minima", "window (s)", "wall (s)"], rows))
 
 
+def sessions_table(entry: dict) -> str:
+    r = entry["results"]
+    split = [[name, str(c["scans"]), "yes" if c["same_stamps"] else "no", f"{c['max_translation_m']:.1e}",
+              f"{c['max_rotation_deg']:.1e}"] for name, c in r["split"].items()]
+    rows = []
+    for name, c in r["sessions"].items():
+        both = c.get("sessions")
+        rows.append([name, "yes" if all(c["sessions_linked"]) else "no",
+                     f"{len(c['link']['matches'])} / {c['link']['queries_tried']}", _f(c["single"]["ate_rmse_m"], 4),
+                     _f(both and both["ate_rmse_m"], 4), _f(c.get("ratio"), 2)])
+    return ("A log split in two files at half its duration and run as `rsm-graph run A B`, against the whole "
+            "log: the largest difference of any scan pose.\n\n"
+            + _table(["log", "scans", "same stamps", "max translation (m)", "max rotation (deg)"], split)
+            + "\n\nA simulated route cut at a waypoint into two sessions 10 minutes apart, the second with its "
+              "odometry restarted at zero, linked by the global place search; ATE (one rigid alignment of all "
+              "poses) against the whole route run as one session in the same run.\n\n"
+            + _table(["world/seed", "linked", "agreeing matches / queries", "ATE one session (m)",
+                      "ATE two sessions (m)", "ratio"], rows))
+
+
 TABLES = {"demo": demo_table, "radish": radish_table, "generalization": generalization_table, "kernels": kernels_table,
-          "reading": reading_table, "calibrate": calibrate_table}
+          "reading": reading_table, "calibrate": calibrate_table, "sessions": sessions_table}
 
 
 def section(name: str, entry: dict) -> str:
