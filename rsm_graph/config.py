@@ -220,7 +220,9 @@ class OutputConfig:
         positive=True, help="metres per occupancy-grid cell"))
     map: bool = dataclasses.field(default=True, metadata=dict(help="write map.pgm + map.yaml"))
     png: bool = dataclasses.field(default=True, metadata=dict(
-        help="write trajectory.png (map, trajectory, loop closures)"))
+        help="write trajectory.png (map, trajectory, loop closures, 95 % position ellipses)"))
+    html: bool = dataclasses.field(default=True, metadata=dict(
+        help="write report.html (one self-contained page: map, loop closures, timeline of the matches)"))
 
 
 @dataclasses.dataclass(frozen=True)

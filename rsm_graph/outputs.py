@@ -1,5 +1,7 @@
-"""The output folder of a run: trajectory.tum, keyframes.tum, graph.g2o, labels.npz (dynamic beams, see
-:mod:`.io.labels`), map.pgm/.yaml, trajectory.png, report.json — assembled in a temporary folder that replaces the target only when everything is written."""
+"""The output folder of a run: trajectory.tum, keyframes.tum, keyframes_covariance.txt (see
+:mod:`.io.covariance`), graph.g2o, labels.npz (dynamic beams, see :mod:`.io.labels`), map.pgm/.yaml,
+trajectory.png, report.json, report.html (see :mod:`.io.html_report`) — assembled in a temporary folder that replaces the target only when everything
+is written."""
 from __future__ import annotations
 
 import dataclasses
@@ -36,6 +38,10 @@ def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
     with atomic_directory(out_dir, command="run", inputs=inputs) as tmp:
         write_tum(tmp / "trajectory.tum", result.stamps, result.poses)
         write_tum(tmp / "keyframes.tum", result.keyframe_stamps, result.keyframe_poses)
+        if result.keyframe_covariances is not None:
+            from .io.covariance import write_covariances
+
+            write_covariances(tmp / "keyframes_covariance.txt", result.keyframe_stamps, result.keyframe_covariances)
         write_g2o(tmp / "graph.g2o", graph_for_g2o(result))
         if result.labels is not None:
             from .atomic import write_bytes
@@ -71,10 +77,11 @@ def _grid(result):
 
 
 def _write_optional(result, tmp: Path, warnings: list, missing: list) -> None:
-    """map.pgm/.yaml and trajectory.png: what cannot be written is added to ``missing`` and ``warnings``."""
+    """map.pgm/.yaml, trajectory.png and report.html: what cannot be written is added to ``missing`` and
+    ``warnings``."""
     out = result.config.output
     grid = None
-    if out.map or out.png:
+    if out.map or out.png or out.html:
         try:
             grid, note = _grid(result)
             if note:
@@ -98,7 +105,24 @@ def _write_optional(result, tmp: Path, warnings: list, missing: list) -> None:
         try:
             plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories={"estimate": result.poses},
                                 loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
-                                title=Path(result.report.log or "run").name)
+                                title=Path(result.report.log or "run").name, ellipses=_ellipses(result))
         except (MemoryError, ValueError, OSError) as exc:
             missing.append({"file": "trajectory.png", "reason": str(exc)})
             warnings.append(f"trajectory.png not written: {exc}")
+    if out.html:
+        from .io.html_report import write_report_html
+
+        try:
+            write_report_html(tmp / "report.html", result, grid)
+        except (MemoryError, ValueError, OSError) as exc:
+            missing.append({"file": "report.html", "reason": str(exc)})
+            warnings.append(f"report.html not written: {exc}")
+
+
+def _ellipses(result, most: int = 60):
+    """((x, y), 2x2 position covariance) of up to ``most`` keyframes evenly along the run, for the PNG."""
+    cov = result.keyframe_covariances
+    if cov is None or len(cov) < 2:
+        return None
+    pick = np.unique(np.linspace(1, len(cov) - 1, min(most, len(cov) - 1)).round().astype(int))
+    return [(result.keyframe_poses[k, :2], cov[k, :2, :2]) for k in pick]

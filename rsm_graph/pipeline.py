@@ -78,14 +78,31 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
         d = config.dynamics
         labels = tuple(label_scans(kept, poses, config.matcher.persistence, d.window, d.stride))
         timings["labels"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    marginals, note = _marginals(tracker.graph, solution.poses)
+    covariances = None if marginals is None else marginals.covariances("world")
+    timings["covariances"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
-    report = build_report(tracker, closer, solution, config, source, timings)
+    report = build_report(tracker, closer, solution, config, source, timings, marginals)
+    if note:
+        report = dataclasses.replace(report, warnings=tuple(report.warnings) + (note,))
     if labels is not None:
         report = dataclasses.replace(report, dynamic_labels=counts(kept, labels))
     kfs = tracker.keyframes
     return RunResult(np.array(tracker.scans.stamps), poses, np.array([kf.stamp for kf in kfs]), solution.poses,
                      np.array([kf.scan_index for kf in kfs]), tracker.graph, report, closer.kept(),
-                     tuple(kf.scan for kf in kfs), config, labels)
+                     tuple(kf.scan for kf in kfs), config, labels, covariances,
+                     tuple(tracker.stats.keyframe_matches))
+
+
+def _marginals(graph, poses):
+    """(the final graph's GraphMarginals at the optimum, None), or (None, why not) for an indeterminant graph."""
+    from .backend.marginals import GraphMarginals
+
+    try:
+        return GraphMarginals(graph, poses), None
+    except RuntimeError as exc:
+        return None, f"keyframes_covariance.txt not written: the graph's marginals are undefined ({exc})"
 
 
 def loop_closer(tracker: Tracker, config: PipelineConfig) -> LoopCloser:

@@ -57,6 +57,23 @@ class LoopClosureReport:
     kept: int
     intermediate_optimizations: int
     stamp_pairs: tuple  # ((stamp of the old keyframe, stamp of the new one), ...) of the kept ones
+    attempts: tuple = ()  # of LoopAttempt: every verification, accepted or not
+
+
+@dataclass(frozen=True)
+class LoopAttempt:
+    """One loop-closure verification: keyframes (old, new), the match's inlier ratio, the gate's χ² (None
+    where the match failed before the gate) and "accepted" or the reason code (backend.loop_closure.REASONS)."""
+    keyframes: tuple
+    inlier_ratio: float | None
+    chi2: float | None
+    code: str
+
+    @classmethod
+    def of(cls, j, i, ratio, chi2, code) -> "LoopAttempt":
+        def finite(x):
+            return round(float(x), 4) if np.isfinite(x) else None
+        return cls((int(j), int(i)), finite(ratio), finite(chi2), code)
 
 
 @dataclass(frozen=True)
@@ -113,6 +130,7 @@ class RunReport:
     warnings: tuple = ()  # departures from the configured outputs (an adapted map, a file not written)
     missing_outputs: tuple = ()  # ({"file": name, "reason": why}, ...) optional files that could not be written
     dynamic_labels: dict | None = None  # {"scans", "valid_beams", "dynamic_beams"} of labels.npz (None: not labelled)
+    quality: object = None  # quality.QualityReport: the run judged by its own noise models
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -134,11 +152,17 @@ class RunResult:
     keyframe_scans: tuple  # the keyframes' Scan objects (for the occupancy map)
     config: object  # config.PipelineConfig
     labels: tuple | None = None  # per scan a bool array over its beams: dynamic returns (None: not labelled)
+    #: (K, 3, 3) marginal covariance of each keyframe pose, world axes (backend.marginals; None: not computed)
+    keyframe_covariances: np.ndarray | None = None
+    #: per keyframe after the first: (edge-policy action, inlier ratio, condition number) of its match
+    keyframe_matches: tuple = ()
 
 
-def build_report(tracker, closer, solution, config, source: str, timings: dict) -> RunReport:
-    """The report of a finished run from the tracker's and the loop closer's records."""
+def build_report(tracker, closer, solution, config, source: str, timings: dict, marginals=None) -> RunReport:
+    """The report of a finished run from the tracker's and the loop closer's records (``marginals``: the
+    final graph's backend.marginals.GraphMarginals at the optimum, for the quality section; None if undefined)."""
     from .config import to_dict
+    from .quality import quality_report
 
     st, ls, g = tracker.stats, closer.stats, tracker.graph
     kfs, stamps = tracker.keyframes, tracker.scans.stamps
@@ -161,7 +185,8 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict) 
         loop_closures=LoopClosureReport(
             ls.tried, ls.accepted, dict(sorted(ls.rejected.items())), solution.removed_conflicting,
             solution.removed_after_optimization, len(loops), ls.optimizations,
-            tuple((kfs[j].stamp, kfs[i].stamp) for j, i in loops)),
+            tuple((kfs[j].stamp, kfs[i].stamp) for j, i in loops),
+            tuple(LoopAttempt.of(*a) for a in ls.attempts)),
         backend=BackendReport(config.backend.optimizer, config.backend.kernel,
                               None if res is None else res.iterations, None if res is None else res.initial_error,
                               None if res is None else res.final_error, solution.fallback),
@@ -172,7 +197,9 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict) 
                                            round(u.translation_m, 4), round(u.rotation_deg, 3)) for u in jumps),
         motion_prior=dict(sorted(st.prior_choices.items())),
         timings_s={k: round(v, 4) for k, v in seconds.items()},
-        config=to_dict(config))
+        config=to_dict(config),
+        quality=quality_report(g, solution.poses, [kf.stamp for kf in kfs], [m[0] for m in st.keyframe_matches],
+                               [kfs[t.j].stamp for t in torn], marginals))
 
 
 def _unsupported_jumps(graph, poses, config):

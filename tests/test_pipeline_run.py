@@ -56,8 +56,17 @@ def test_run_writes_every_output_with_one_pose_per_scan(short_log, tmp_path):
     out = tmp_path / "out"
     assert cli(["run", str(short_log), "--out", str(out), "--no-progress"]) == 0
     names = {p.name for p in out.iterdir()}
-    assert {"trajectory.tum", "keyframes.tum", "graph.g2o", "map.pgm", "map.yaml", "trajectory.png",
-            "report.json"} <= names
+    assert {"trajectory.tum", "keyframes.tum", "keyframes_covariance.txt", "graph.g2o", "map.pgm", "map.yaml",
+            "trajectory.png", "report.json", "report.html"} <= names
+    # one covariance per keyframe, same stamps, positive definite, growing away from the fixed first keyframe
+    from rsm_graph.io.covariance import read_covariances
+    from rsm_graph.io.tum import read_tum
+
+    kf_stamps, _ = read_tum(out / "keyframes.tum")
+    cov_stamps, covs = read_covariances(out / "keyframes_covariance.txt")
+    np.testing.assert_array_equal(cov_stamps, kf_stamps)
+    assert np.all(np.linalg.eigvalsh(covs[1:])[:, 0] > 0) and np.all(np.abs(covs[0]) < 1e-9)
+    assert np.trace(covs[-1][:2, :2]) > np.trace(covs[1][:2, :2])
     traj = [l for l in (out / "trajectory.tum").read_text().splitlines() if not l.startswith("#")]
     assert len(traj) == 150
     report = json.loads((out / "report.json").read_text())
@@ -66,6 +75,11 @@ def test_run_writes_every_output_with_one_pose_per_scan(short_log, tmp_path):
     assert set(report["timings_s"]) >= {"read", "matching", "loop_closure", "optimization", "outputs", "total"}
     assert report["config"]["backend"]["kernel"] == "geman_mcclure"
     assert report["torn_intervals"] == []  # a short slice: no loop closure can pull the chain apart
+    q = report["quality"]
+    assert q["keyframe_steps"] == report["keyframes"] - 1 and q["covariance_frame"] == "world"
+    assert q["match_summary"]["edges"] == report["edges"]["match"]
+    assert q["odometry_only_steps"] == report["edges"]["keyframe_matches"]["dropped"]
+    assert q["position_sigma_m"]["max"] > 0
     import gtsam
 
     graph, initial = gtsam.readG2o(str(out / "graph.g2o"), False)
@@ -185,6 +199,13 @@ def test_corridor_log_uses_odometry_along_the_corridor(tmp_path):
                        progress=False)
     edges = res.report.edges
     assert edges.keyframe_matches.degenerate >= 0.9 * (res.report.keyframes - 1)
+    # the quality section finds the corridor as one or a few degenerate stretches covering it
+    q = res.report.quality
+    assert q.degenerate_steps == edges.keyframe_matches.degenerate
+    assert q.degenerate_stretches and sum(s.keyframes[1] - s.keyframes[0] for s in q.degenerate_stretches) \
+        == q.degenerate_steps
+    assert all(res.keyframe_stamps[0] <= s.stamps[0] < s.stamps[1] <= res.keyframe_stamps[-1]
+               for s in q.degenerate_stretches)
     _, gt = read_tum(paths["gt"])
     est = ate(res.poses, gt).rmse
     odo = ate(log.odom, log.truth).rmse

@@ -38,6 +38,8 @@ class LoopStats:
     optimizations: int = 0  # intermediate re-optimisations
     inlier_ratios: list = field(default_factory=list)
     condition_numbers: list = field(default_factory=list)
+    #: every verification: (old keyframe, new keyframe, inlier ratio, gate χ² (NaN if not reached), code)
+    attempts: list = field(default_factory=list)
     optimization_s: float = 0.0
 
 
@@ -103,7 +105,8 @@ class LoopCloser:
             if target is None:
                 continue
             predicted = se2.between(poses[j], poses[i])
-            measured = self._verify(source, target, predicted, matcher, tracking, travelled[i] - travelled[j])
+            measured = self._verify(source, target, predicted, matcher, tracking, travelled[i] - travelled[j],
+                                    (j, i))
             if measured is None:
                 self.set_aside[j] = float(travelled[i])
                 continue
@@ -121,7 +124,7 @@ class LoopCloser:
             return self._reoptimize()
         return None
 
-    def _verify(self, source, target, predicted, matcher, tracking: bool, path_length: float):
+    def _verify(self, source, target, predicted, matcher, tracking: bool, path_length: float, pair=(-1, -1)):
         """Match and verify one candidate: (j_T_i, covariance) when accepted, else None (counted)."""
         from ..frontend.matcher import match_scans
 
@@ -131,6 +134,7 @@ class LoopCloser:
         self.stats.inlier_ratios.append(float(match.inlier_ratio))
         self.stats.condition_numbers.append(float(match.condition_number))
         verdict = loop_closure.verify(match, predicted, path_length, self.cfg, self.degenerate_sigma)
+        self.stats.attempts.append((*pair, float(match.inlier_ratio), float(verdict.chi2), verdict.code))
         if not verdict.accepted:
             self.stats.rejected[verdict.code] = self.stats.rejected.get(verdict.code, 0) + 1
             return None

@@ -17,9 +17,10 @@ from .occupancy import OccupancyGrid
 def plot_trajectory_png(path: str | os.PathLike, grid: OccupancyGrid | None = None,
                         trajectories: Mapping[str, np.ndarray] | None = None,
                         loop_closures: Sequence | None = None, title: str | None = None,
-                        dpi: int = 150, size_in: float = 8.0) -> None:
+                        dpi: int = 150, size_in: float = 8.0, ellipses: Sequence | None = None) -> None:
     """Draw the grid (grey: unknown, white: free, black: occupied), each trajectory (N, 3) as a line
-    with its start marked, and each loop closure ((x1, y1), (x2, y2)) as a thin segment."""
+    with its start marked, each loop closure ((x1, y1), (x2, y2)) as a thin segment and each of
+    ``ellipses`` ((x, y), 2x2 position covariance) as its 95 % region, to scale."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
@@ -28,7 +29,7 @@ def plot_trajectory_png(path: str | os.PathLike, grid: OccupancyGrid | None = No
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     if grid is not None:
-        code, extent = _display_codes(grid, 2 * dpi * size_in)
+        code, extent = display_codes(grid, 2 * dpi * size_in)
         shade = np.array([0.0, 1.0, 0.8])[code]
         ax.imshow(shade, cmap="gray", vmin=0.0, vmax=1.0, origin="lower", extent=extent,
                   interpolation="nearest")
@@ -44,20 +45,35 @@ def plot_trajectory_png(path: str | os.PathLike, grid: OccupancyGrid | None = No
         segs = [np.asarray(s, dtype=float).reshape(2, 2) for s in loop_closures]
         ax.add_collection(LineCollection(segs, colors="tab:red", linewidths=0.5, alpha=0.6,
                                          label=f"loop closures ({len(segs)})"))
+    if ellipses:
+        ax.add_collection(LineCollection([ellipse_outline(c, cov) for c, cov in ellipses], colors="tab:purple",
+                                         linewidths=0.6, label=f"95 % position ellipses ({len(ellipses)} keyframes)"))
     ax.autoscale_view()
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     if title:
         ax.set_title(title)
-    if trajectories or loop_closures:
+    if trajectories or loop_closures or ellipses:
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     with atomic_write(path, "wb") as fh:
         fig.savefig(fh, format="png")
 
 
-def _display_codes(grid: OccupancyGrid, max_px: float):
+#: χ²(2) 0.95 quantile: the 95 % region of a 2D Gaussian is (p − μ)ᵀ Σ⁻¹ (p − μ) ≤ this
+CHI2_2_95 = 5.991464547107979
+
+
+def ellipse_outline(center, covariance, points: int = 40) -> np.ndarray:
+    """(points, 2) outline of the 95 % region of a 2D Gaussian with this mean and covariance."""
+    vals, vecs = np.linalg.eigh(0.5 * (np.asarray(covariance, float) + np.asarray(covariance, float).T))
+    a = np.linspace(0.0, 2.0 * np.pi, points)
+    circle = np.stack([np.cos(a), np.sin(a)], axis=1) * np.sqrt(np.maximum(vals, 0.0) * CHI2_2_95)
+    return np.asarray(center, float).reshape(1, 2) + circle @ vecs.T
+
+
+def display_codes(grid: OccupancyGrid, max_px: float):
     """Cell codes (0 occupied, 1 free, 2 unknown) for drawing, and their extent. A grid with more cells
     than about twice the picture's pixels is reduced in k × k blocks first (a block is occupied if any
     cell is, else free if any cell is): the picture cannot show more, and matplotlib would resample the

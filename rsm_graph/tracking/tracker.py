@@ -42,6 +42,9 @@ class TrackingStats:
     condition_numbers: list = field(default_factory=list)
     skipped_scans: int = 0  # too few points to match
     prior_choices: dict = field(default_factory=dict)  # tracking.decision.Choice.reason → count
+    #: per keyframe after the first: (edge-policy action of its match, "drop" if none; inlier ratio;
+    #: condition number), NaN where no match was tried
+    keyframe_matches: list = field(default_factory=list)
     read_s: float = 0.0
     matching_s: float = 0.0
 
@@ -114,6 +117,10 @@ class Tracker:
             self.scans.add(scan.stamp, odom, len(self.keyframes), np.zeros(3))
             self._new_keyframe(n, scan, pts, odom, match, decision, rel_odom, rel)
             self.stats.actions[decision.action if decision else "drop"] += 1
+            nan = float("nan")
+            self.stats.keyframe_matches.append((decision.action if decision else "drop",
+                                                float(match.inlier_ratio) if match else nan,
+                                                float(match.condition_number) if match else nan))
             return len(self.keyframes) - 1
         self.scans.add(scan.stamp, odom, len(self.keyframes) - 1, rel)
         if decision is not None:

@@ -1,0 +1,124 @@
+"""How honest the keyframe covariances are: NEES of the keyframe poses against the simulator's ground truth.
+
+For the demo log (warehouse, seed 1) and simulated warehouse logs of other seeds: run the default pipeline,
+take its keyframe poses and their marginal covariances (body tangent frame, :mod:`rsm_graph.backend.marginals`)
+and the true laser poses at the keyframe stamps, put the truth in the run's gauge (the first keyframe
+coincides: the covariances are relative to it), and compute NEES = eᵀ Σ⁻¹ e, e = Log(T̂⁻¹ ∘ T). Honest
+covariances give χ²(3) values: median 2.37, mean 3. The bar is a median within [0.5, 2] × 3.
+
+Printed with a baseline measured in the same run: the covariances GTSAM reports when the graph is linearised
+with the run's robust kernel (its weights at the optimum scale every edge), and the NEES of position (2 dof)
+and heading (1 dof) alone, which say which part is off.
+
+    .venv/bin/python benchmarks/uncertainty.py                     # demo + seeds 2, 3 (the whole route)
+    .venv/bin/python benchmarks/uncertainty.py --seeds 2 --duration 60
+    .venv/bin/python benchmarks/uncertainty.py --json benchmarks/results/uncertainty.json
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import REPO, median, write_json  # noqa: E402
+
+sys.path.insert(0, str(REPO))
+
+BAR = (1.5, 6.0)  # [0.5, 2] x 3 dof
+
+
+def nees_parts(est, truth, cov) -> dict:
+    """NEES of the whole pose (3 dof), the position (2 dof) and the heading (1 dof), per keyframe."""
+    from rsm_graph import se2
+    from rsm_graph.backend.marginals import nees
+
+    err = se2.log(se2.between(est, truth))
+    pos = np.einsum("ni,ni->n", err[:, :2], np.linalg.solve(cov[:, :2, :2], err[:, :2, None])[..., 0])
+    return {"pose": nees(est, truth, cov), "position": pos, "heading": err[:, 2] ** 2 / cov[:, 2, 2]}
+
+
+def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
+    from rsm_graph import se2
+    from rsm_graph.backend.marginals import keyframe_covariances
+    from rsm_graph.io.tum import read_tum
+    from rsm_graph.pipeline import run_pipeline
+
+    res = run_pipeline(log, config, progress=False)
+    gt_stamps, gt = read_tum(gt_path)
+    idx = np.searchsorted(gt_stamps, res.keyframe_stamps)
+    if not np.allclose(gt_stamps[idx], res.keyframe_stamps, atol=1e-6):
+        sys.exit(f"{gt_path}: ground truth is not at the keyframe stamps")
+    truth = gt[idx]
+    # the truth in the run's gauge: the first keyframe coincides
+    aligned = se2.compose(res.keyframe_poses[0], se2.between(truth[0], truth))
+    est = res.keyframe_poses
+    b = config.backend
+    covs = {"gaussian (written)": keyframe_covariances(res.graph, est, frame="body"),
+            f"robust-linearised ({b.kernel})": keyframe_covariances(res.graph, est, frame="body", kernel=b.kernel,
+                                                                   kernel_constant=b.kernel_constant)}
+    out = {"log": str(log), "keyframes": len(est), "loop_closures": res.report.loop_closures.kept,
+           "ate_keyframes_m": float(np.sqrt(np.mean(np.sum((aligned[:, :2] - est[:, :2]) ** 2, axis=1)))),
+           "methods": {}}
+    for label, cov in covs.items():
+        parts = nees_parts(est[1:], aligned[1:], cov[1:])
+        out["methods"][label] = {
+            "nees_median": float(np.median(parts["pose"])), "nees_mean": float(np.mean(parts["pose"])),
+            "position_nees_median": float(np.median(parts["position"])),
+            "heading_nees_median": float(np.median(parts["heading"])),
+            "share_over_chi2_95": float(np.mean(parts["pose"] > 7.814727903251179)),
+            "position_sigma_median_m": float(np.median(np.sqrt(np.linalg.eigvalsh(cov[1:, :2, :2])[:, -1])))}
+    print(f"{name:10s} keyframes {len(est):4d}, loops {out['loop_closures']:3d}, keyframe ATE "
+          f"{out['ate_keyframes_m']:.3f} m")
+    for label, m in out["methods"].items():
+        print(f"  {label:28s} NEES median {m['nees_median']:8.2f} (position {m['position_nees_median']:7.2f}, "
+              f"heading {m['heading_nees_median']:7.2f}), mean {m['nees_mean']:8.2f}, >χ²95 "
+              f"{100 * m['share_over_chi2_95']:5.1f} %, σ_xy median {m['position_sigma_median_m']:.3f} m")
+    return out
+
+
+def main(argv=None) -> int:
+    from dataclasses import replace
+
+    from rsm_graph.commands.demo import DATA
+    from rsm_graph.pipeline import load_config
+    from rsm_graph.sim.simulate import SimConfig, generate, write_log
+    from rsm_graph.sim.world import load_world
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="*", default=[2, 3], help="simulator seeds besides the demo")
+    ap.add_argument("--duration", type=float, default=None, help="seconds of the simulated route (default: all)")
+    ap.add_argument("--no-demo", action="store_true")
+    ap.add_argument("--json", default=None, metavar="FILE")
+    args = ap.parse_args(argv)
+    config = load_config(REPO / "configs" / "default.yaml")
+    cases = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        if not args.no_demo:
+            cases["demo"] = one_case("demo", DATA / "demo.clf.gz", DATA / "demo.gt.tum", config)
+        for seed in args.seeds:
+            log = generate(load_world("warehouse"), replace(SimConfig(), duration=args.duration), seed)
+            paths = write_log(log, Path(tmp), f"seed{seed}")
+            cases[f"seed {seed}"] = one_case(f"seed {seed}", paths["log"], paths["gt"], config)
+    labels = list(next(iter(cases.values()))["methods"])
+    summary = {}
+    print(f"\nmedian over cases of the per-case NEES median (bar: within [{BAR[0]}, {BAR[1]}]):")
+    for label in labels:
+        meds = [c["methods"][label]["nees_median"] for c in cases.values()]
+        inside = all(BAR[0] <= m <= BAR[1] for m in meds)
+        summary[label] = {"nees_median_per_case": meds, "median": median(meds), "all_cases_within_bar": inside}
+        print(f"  {label:28s} {median(meds):8.2f}  per case {', '.join(f'{m:.2f}' for m in meds)}  "
+              f"{'all within the bar' if inside else 'NOT all within the bar'}")
+    base, ours = labels[1], labels[0]
+    print(f"  ratio robust-linearised / gaussian median NEES: {summary[base]['median'] / summary[ours]['median']:.2f}")
+    if args.json:
+        write_json(args.json, "uncertainty", {"bar": BAR, "cases": cases, "summary": summary,
+                                              "duration": args.duration})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
