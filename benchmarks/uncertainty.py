@@ -60,7 +60,10 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
     covs = {"gaussian (written)": keyframe_covariances(res.graph, est, frame="body"),
             f"robust-linearised ({b.kernel})": keyframe_covariances(res.graph, est, frame="body", kernel=b.kernel,
                                                                    kernel_constant=b.kernel_constant)}
+    q = res.report.quality
     out = {"log": str(log), "keyframes": len(est), "loop_closures": res.report.loop_closures.kept,
+           "standardized_residual_median": {"loop": q.loop_summary.standardized_median_chi2,
+                                            "match": q.match_summary.standardized_median_chi2},
            "ate_keyframes_m": float(np.sqrt(np.mean(np.sum((aligned[:, :2] - est[:, :2]) ** 2, axis=1)))),
            "methods": {}}
     for label, cov in covs.items():
@@ -72,7 +75,8 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
             "share_over_chi2_95": float(np.mean(parts["pose"] > 7.814727903251179)),
             "position_sigma_median_m": float(np.median(np.sqrt(np.linalg.eigvalsh(cov[1:, :2, :2])[:, -1])))}
     print(f"{name:10s} keyframes {len(est):4d}, loops {out['loop_closures']:3d}, keyframe ATE "
-          f"{out['ate_keyframes_m']:.3f} m")
+          f"{out['ate_keyframes_m']:.3f} m; without ground truth: standardised residual χ² median loops "
+          f"{q.loop_summary.standardized_median_chi2}, matches {q.match_summary.standardized_median_chi2} (χ²(3): 2.37)")
     for label, m in out["methods"].items():
         print(f"  {label:28s} NEES median {m['nees_median']:8.2f} (position {m['position_nees_median']:7.2f}, "
               f"heading {m['heading_nees_median']:7.2f}), mean {m['nees_mean']:8.2f}, >χ²95 "

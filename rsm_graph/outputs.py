@@ -105,7 +105,7 @@ def _write_optional(result, tmp: Path, warnings: list, missing: list) -> None:
         try:
             plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories={"estimate": result.poses},
                                 loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
-                                title=Path(result.report.log or "run").name, ellipses=_ellipses(result))
+                                title=Path(result.report.log or "run").name, ellipses=position_ellipses(result))
         except (MemoryError, ValueError, OSError) as exc:
             missing.append({"file": "trajectory.png", "reason": str(exc)})
             warnings.append(f"trajectory.png not written: {exc}")
@@ -119,7 +119,7 @@ def _write_optional(result, tmp: Path, warnings: list, missing: list) -> None:
             warnings.append(f"report.html not written: {exc}")
 
 
-def _ellipses(result, most: int = 60):
+def position_ellipses(result, most: int = 60):
     """((x, y), 2x2 position covariance) of up to ``most`` keyframes evenly along the run, for the PNG."""
     cov = result.keyframe_covariances
     if cov is None or len(cov) < 2:

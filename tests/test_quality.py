@@ -84,3 +84,12 @@ def test_loop_residual_is_the_factor_error_of_gtsam():
     q = quality_report(g, np.array([pi, pj]), [0.0, 1.0], ["keep"], [])
     assert q.loop_residuals[0].chi2 == pytest.approx(2.0 * f.error(v), rel=1e-4)
     assert whitened_chi2(e, pi, pj) == pytest.approx(2.0 * f.error(v), rel=1e-9)
+
+
+def test_png_ellipse_is_the_95_percent_contour_of_the_position_covariance():
+    from rsm_graph.io.plot import CHI2_2_95, ellipse_outline
+
+    cov = np.array([[0.04, 0.015], [0.015, 0.01]])
+    pts = ellipse_outline([2.0, -1.0], cov) - [2.0, -1.0]
+    np.testing.assert_allclose(np.einsum("ni,ij,nj->n", pts, np.linalg.inv(cov), pts), CHI2_2_95, rtol=1e-9)
+    assert CHI2_2_95 == pytest.approx(-2.0 * np.log(0.05))  # χ²(2) quantile in closed form

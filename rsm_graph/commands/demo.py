@@ -174,6 +174,7 @@ def _write_demo(out, inputs, result, base, trajectories, summary, log) -> list:
     from ..io.occupancy import build_grid, plan_grid
     from ..io.plot import plot_trajectory_png
     from ..io.tum import write_tum
+    from ..outputs import position_ellipses
     from ..pipeline import write_outputs
     from ..sim.evaluate import BASELINE_OVERRIDES
 
@@ -191,7 +192,8 @@ def _write_demo(out, inputs, result, base, trajectories, summary, log) -> list:
         kf = result.keyframe_poses
         plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories=trajectories,
                             loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
-                            title=f"rsm-graph demo: {log.name}, ground truth and estimates")
+                            title=f"rsm-graph demo: {log.name}, ground truth and estimates",
+                            ellipses=position_ellipses(result))
         write_json(tmp / "demo.json", dict(summary, baseline_overrides=BASELINE_OVERRIDES if base is not None
                                            else None))
     return notes
