@@ -100,8 +100,11 @@ def _summary(rep) -> list[str]:
              f"loop closures: tried {lc.tried}, accepted {lc.accepted}, kept {lc.kept}, rejected "
              + (", ".join(f"{k} {v}" for k, v in lc.rejected.items()) or "none")]
     if q is not None:
-        lines.append(f"kept loop residuals over the 95 % χ² gate ({q.gate_chi2:.2f}): {q.loop_summary.over_gate} of "
-                     f"{q.loop_summary.edges}; scan-match edges: {q.match_summary.over_gate} of {q.match_summary.edges}")
+        ls_, ms = q.loop_summary, q.match_summary
+        lines.append(f"residual χ² over the 95 % gate ({q.gate_chi2:.2f}), standardised by the residual covariance: "
+                     f"kept loops {ls_.standardized_over_gate} of {ls_.standardized_edges} (median "
+                     f"{_fmt(ls_.standardized_median_chi2)}), scan matches {ms.standardized_over_gate} of "
+                     f"{ms.standardized_edges} (median {_fmt(ms.standardized_median_chi2)}); honest: 5 %, median 2.37")
         lines.append(f"keyframe steps on odometry only: {q.odometry_only_steps} of {q.keyframe_steps} "
                      f"({100 * q.odometry_only_share:.1f} %); degenerate steps {q.degenerate_steps} in "
                      f"{len(q.degenerate_stretches)} stretch(es); torn intervals {len(rep.torn_intervals)}")
@@ -109,6 +112,10 @@ def _summary(rep) -> list[str]:
             lines.append(f"keyframe position σ (largest axis, relative to the first keyframe): median "
                          f"{q.position_sigma_m['median']:.3f} m, max {q.position_sigma_m['max']:.3f} m")
     return lines
+
+
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
 
 
 def write_report_html(path: str | os.PathLike, result, grid=None) -> None:
