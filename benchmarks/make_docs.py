@@ -218,7 +218,29 @@ def calibrate_table(entry: dict) -> str:
                       "local minima", "window (s)", "wall (s)"], rows))
 
 
-TABLES = {"demo": demo_table, "radish": radish_table, "generalization": generalization_table, "kernels": kernels_table,
+def uncertainty_table(entry: dict) -> str:
+    r = entry["results"]
+    methods = list(r["summary"])
+    rows = []
+    for name, c in r["cases"].items():
+        m = [c["methods"][k] for k in methods]
+        rows.append([name, str(c["keyframes"]), str(c["loop_closures"]), _f(c["ate_keyframes_m"], 3),
+                     f"**{m[0]['nees_median']:.2f}** ({m[0]['position_nees_median']:.2f}, "
+                     f"{m[0]['heading_nees_median']:.2f})", f"{100 * m[0]['share_over_chi2_95']:.1f} %",
+                     _f(m[1]["nees_median"], 2),
+                     f"{_f(c['standardized_residual_median']['loop'], 2)} / "
+                     f"{_f(c['standardized_residual_median']['match'], 2)}"])
+    lo, hi = r["bar"]
+    inside = sum(lo <= c["methods"][methods[0]]["nees_median"] <= hi for c in r["cases"].values())
+    return (f"Keyframe NEES against the simulator's ground truth (χ²(3) if the covariances are honest: median "
+            f"2.37, 5 % above 7.81); bar: a median within [{lo:g}, {hi:g}], met by {inside} of {len(r['cases'])} "
+            f"logs. Baseline in the same run: {methods[1]}. The last column needs no ground truth.\n\n"
+            + _table(["log", "keyframes", "kept loops", "keyframe ATE (m)", "NEES median (position, heading)",
+                      "NEES > χ²95", f"NEES median, {methods[1]}", "standardised residual χ² median, loops / "
+                      "matches"], rows))
+
+
+TABLES = {"uncertainty": uncertainty_table, "demo": demo_table, "radish": radish_table, "generalization": generalization_table, "kernels": kernels_table,
           "reading": reading_table, "calibrate": calibrate_table}
 
 
