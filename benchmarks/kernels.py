@@ -13,8 +13,11 @@
    and random wrong loops, and M3500's odometry alone (no true loop closure) + aliasing groups. Per graph:
    ATE, seconds, ratio to the best method's ATE; per method: median ratio; and the issue's checks.
 
-    .venv/bin/python benchmarks/kernels.py [--quick] [--out DIR] [--skip-gnc] [--pipeline-graph G]
-    .venv/bin/python benchmarks/kernels.py --real [--quick] [--gnc] [--out DIR]
+    .venv/bin/python benchmarks/kernels.py [--quick] [--out DIR] [--skip-gnc] [--pipeline-graph G] [--json P]
+    .venv/bin/python benchmarks/kernels.py --real [--quick] [--gnc] [--out DIR] [--json P]
+
+``--json P`` writes the results with the command line and commit (benchmarks/common.write_json) for
+benchmarks/make_docs.py: ``{"m3500": …, "curves": …}`` for parts 1–3, ``{"real": …}`` for part 4.
 """
 from __future__ import annotations
 
@@ -26,7 +29,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median, shared_data  # noqa: E402
+from common import median, shared_data, write_json  # noqa: E402
 
 ALL = ["none", "huber", "cauchy", "tukey", "geman_mcclure", "welsch", "dcs", "gnc-tls", "gnc-gm", "screened",
        "screened-dcs"]
@@ -169,7 +172,8 @@ def pipeline_study(graph_path: Path, n: int) -> dict:
     return rep
 
 
-REAL_METHODS = ["none", "huber", "cauchy", "tukey", "geman_mcclure", "dcs", "screened", "verified"]
+REAL_METHODS = ["none", "huber", "cauchy", "tukey", "geman_mcclure", "dcs", "gnc-tls-auto", "screened", "verified"]
+QUICK_REAL_METHODS = ["none", "cauchy", "dcs", "gnc-tls-auto", "screened", "verified"]
 OURS = "verified"
 
 
@@ -299,6 +303,7 @@ def main() -> int:
     ap.add_argument("--pipeline-graph", help="graph.g2o of an `rsm-graph run` for part 3")
     ap.add_argument("--real", action="store_true", help="only part 4: the real-wrong-loop-closure table")
     ap.add_argument("--gnc", action="store_true", help="part 4: add gnc-tls and gnc-gm (slow)")
+    ap.add_argument("--json", help="also write the results with command and commit here (for make_docs.py)")
     args = ap.parse_args()
     data = shared_data()
     print(pin_one_core())
@@ -310,12 +315,14 @@ def main() -> int:
         out = Path(args.out)
         methods = REAL_METHODS + (["gnc-tls", "gnc-gm"] if args.gnc else [])
         if args.quick:
-            methods = ["none", "cauchy", "dcs", "screened", OURS]
+            methods = list(QUICK_REAL_METHODS)
         rows = real_table(data, out, methods, args.quick)
         summary = print_real(rows, methods)
-        write_text(out / "kernels_real.json", json.dumps({"graphs": rows, **summary}, indent=1, default=float)
-                   + "\n")
+        real = {"methods": methods, "graphs": rows, **summary}
+        write_text(out / "kernels_real.json", json.dumps(real, indent=1, default=float) + "\n")
         print(f"results: {out / 'kernels_real.json'}")
+        if args.json:
+            write_json(args.json, "kernels", {"real": real})
         return 0
 
     methods = [m for m in ALL if not ((args.quick or args.skip_gnc) and m.startswith("gnc"))]
@@ -338,6 +345,8 @@ def main() -> int:
         result["pipeline"] = pipeline_study(Path(args.pipeline_graph), 100)
     write_text(out / "kernels.json", json.dumps(result, indent=1, default=float) + "\n")
     print(f"results: {out / 'kernels.json'}")
+    if args.json:
+        write_json(args.json, "kernels", result)
     return 0
 
 

@@ -177,12 +177,38 @@ def kernels_table(entry: dict) -> str:
             f"accepted among the real ones.\n\n"
             + _table(["method", "ATE (m)", "× outlier-free", "wall (s)", "CPU (s)", "repeats",
                       "precision", "recall"], rows))
+    if "real" in r:
+        parts.append(real_kernels_table(r["real"]))
     for name, c in r.get("curves", {}).items():
         rows = [[k] + [_f(v, 3) for v in ys] for k, ys in c["ate"].items()]
         parts.append(f"{name}: ATE (m) against {c['ground_truth']} by number of random outliers "
                      f"(outlier-free {c['outlier_free_ate']:.3f} m).\n\n"
                      + _table(["kernel"] + [str(n) for n in c["levels"]], rows))
     return "\n\n".join(parts)
+
+
+def real_kernels_table(real: dict) -> str:
+    """Part 4 of benchmarks/kernels.py: every method on graphs with real or realistic wrong loop closures."""
+    methods, graphs = real["methods"], real["graphs"]
+    rows = []
+    for name, g in graphs.items():
+        ref = "–" if g["reference_ate_m"] is None else f"{g['reference_ate_m']:.3f}"
+        rows.append([name, g["truth"], ref] + [f"{g['ate'][m]:.4g} [{g['ratio'][m]:.3g}] {g['seconds'][m]:.2f} s"
+                                               for m in methods])
+    rows.append(["median ratio", "", ""] + [f"{real['median_ratio'][m]:.3g}" for m in methods])
+    checks = "\n".join(f"- {'PASS' if v['ok'] else 'FAIL'} {k}: " + ", ".join(
+        f"{a} {b:.3g}" if isinstance(b, float) else f"{a} {b}" for a, b in v.items() if a not in ("ok", "per_graph"))
+        for k, v in real["checks"].items())
+    speed = real["checks"].get("ours_no_slower_than_2x_fastest_good", {}).get("per_graph", {})
+    speed_line = "; ".join(f"{n} {v['ratio']:.2f}× {v['fastest_good']}" for n, v in speed.items())
+    return ("Graphs with real or realistic wrong loop closures (issue 19): ATE (m) [ratio to the best method "
+            "on that graph] and seconds per method, one core. Reference ATE: outlier-free L2 for injected "
+            "graphs, odometry alone for graphs as given and for M3500's odometry without its loop closures. "
+            "\"free opt.\": scored against the outlier-free L2 optimum (no ground truth), where the best "
+            "ATE is near 0 and ratios are large for millimetres.\n\n"
+            + _table(["graph", "truth", "ref ATE"] + methods, rows)
+            + "\n\nChecks of the issue, our method = verified:\n\n" + checks
+            + (f"\n\nOur time over the fastest method within 1.1× of the best: {speed_line}." if speed_line else ""))
 
 
 def reading_table(entry: dict) -> str:
@@ -280,6 +306,14 @@ def headline(results: dict[str, dict]) -> str:
                      f"{m['outlier_free']['ate_m']:.4f} m) and CPU time",
                      ", ".join(f"{k} {by[k]['ate_m']:.4f} m in {by[k]['cpu_seconds']:.1f} s" for k in shown),
                      _command(e, "kernels")])
+    if "kernels" in results and "real" in results["kernels"]["results"]:
+        e = results["kernels"]
+        real = e["results"]["real"]
+        med = real["median_ratio"]
+        best = min(med, key=med.get)
+        rows.append([f"kernel lab, {len(real['graphs'])} graphs with real or realistic wrong loop closures: median "
+                     f"ratio to the best method's ATE", ", ".join(f"{m} {med[m]:.3g}" for m in real["methods"])
+                     + f" (lowest: {best})", _command(e, "kernels")])
     if "reading" in results:
         e = results["reading"]
         b = e["results"]["bag"]

@@ -40,7 +40,9 @@ def test_rejects_every_wrong_loop_closure(laps, mix):
 
 
 def test_normalised_chi2_tells_a_bent_solution_from_a_consistent_one(laps):
-    """Accepting wrong loop closures and fitting them costs odometry χ²: the score rises well above 1."""
+    """Accepting wrong loop closures and fitting them costs odometry χ²: the score rises an order of
+    magnitude above that of the verified set (which is of order 1: its expectation leaves out the share of
+    the χ² that the odometry takes)."""
     graph, truth = laps
     c = inject(graph, parse_specs("aliasing:20", group_size=5, window=20, spacing=2), seed=1)
     lc = np.nonzero(~c.graph.odometry_mask())[0]
@@ -49,7 +51,8 @@ def test_normalised_chi2_tells_a_bent_solution_from_a_consistent_one(laps):
     everything = np.ones(len(lc), dtype=bool)
     bent = normalised_chi2(c.graph, l2.ids, l2.poses, everything, lc)
     good = normalised_chi2(c.graph, clean.ids, clean.poses, clean.lc_accepted, lc)
-    assert good < 2.0 < 10 * good < bent
+    assert not (clean.lc_accepted & c.is_outlier[clean.lc_index]).any()
+    assert good < 3.0 and 10 * good < bent
 
 
 def test_no_loop_closures_at_all_is_dead_reckoning():

@@ -159,21 +159,19 @@ def solve(graph, method: Method, initial=None, lm=None, screen: ScreenConfig = S
 
     t0 = time.perf_counter()
     lm = lm or lm_params()
-    bank = bank or FactorBank(graph)
     ids, p0 = initial if initial is not None else spanning_tree_poses(graph)
-    lc_index = np.nonzero(~bank.odometry)[0]
-    odo_index = np.nonzero(bank.odometry)[0]
-    values = to_values(ids, p0)
+    if method.verified:  # it builds its own (folded) graphs
+        bank, values = None, None
+    else:
+        bank = bank or FactorBank(graph)
+        values = to_values(ids, p0)
+    lc_index = np.nonzero(~(graph.odometry_mask() if bank is None else bank.odometry))[0]
+    odo_index = None if bank is None else np.nonzero(bank.odometry)[0]
     if method.verified:
-        from .verify import normalised_chi2, verified_solve
+        from .verify import verified_solve
 
-        v = verified_solve(graph, ids, p0, lc_index)
-        scr = _screened(bank, Method("screened", kernel="geman_mcclure", screened=True), ids, p0, values,
-                        lc_index, odo_index, lm, screen)
-        candidates = [(scr[0], scr[2]), (v.poses, v.accepted), (v.robust_poses, v.robust_accepted)]
-        score = [normalised_chi2(graph, ids, c[0], c[1], lc_index) for c in candidates]
-        poses, accepted = candidates[int(np.argmin(score))]
-        iterations = scr[1] + v.iterations
+        v = verified_solve(graph, ids, p0, lc_index, screen=screen)
+        poses, accepted, iterations = v.poses, v.accepted, v.iterations
     elif method.screened:
         poses, iterations, accepted = _screened(bank, method, ids, p0, values, lc_index, odo_index, lm, screen)
     elif method.gnc:

@@ -1,25 +1,30 @@
-"""Our method for graphs with real wrong loop closures: fold, robust stage, χ² gates, group check.
+"""Our method for graphs with real wrong loop closures: fold, screen, χ² gates, choose the consistent set.
 
 1. Fold the odometry chains (:mod:`rsm_graph.study.reduce`): every solve below runs on the key vertices
    only, which is what makes the method fast on long trajectories with few loop closures.
-2. Robust stage: Cauchy on all loop closures, from dead reckoning.
-3. Gate: a loop closure is kept when r² ≤ χ²₃(99 %) · s, with s = min(1, median r² / median χ²₃) over
-   the loop closures the robust stage trusts. The stated information is the noise model: if the
-   residuals show it is conservative (s < 1, as in M3500) the gate tightens with it; residuals heavier
-   than stated are what wrong loop closures look like, so the gate never widens beyond the stated model.
-4. Least squares on odometry + kept loop closures, re-gated until the set is stable (near misses are
-   re-tested inside the fit), so with no outlier left the answer is the least-squares optimum.
+2. Screened candidate: the screened method (support pre-screen, Geman-McClure stage, loose gate, robust
+   stage, least squares re-gated by a distribution-free fence; exact on the Sünderhauf–Protzel
+   protocols, where a robust stage from dead reckoning can fall into a wrong basin), on the folded graph.
+   It stands alone when the noise model confirms it: every loop closure it accepts passes the
+   family-wise gate χ²₃(1 − α/L) · s at the set's own scale s (below).
+3. Otherwise two robust candidates compete with it: Cauchy on all loop closures from dead reckoning
+   (the loop closures it trusts, kernel weight ≥ 0.5), and that solution gated — r² ≤ χ²₃(1 − α/L) · s,
+   s = min(1, median r² / median χ²₃) over the trusted loop closures — then least squares on odometry +
+   kept loop closures, re-gated until the set is stable (near misses re-tested inside the fit). The
+   stated information is the noise model: if the residuals show it is conservative (s < 1, as in M3500)
+   the gate tightens with it; residuals heavier than stated are what wrong loop closures look like, so
+   the gate never widens beyond the stated model.
+4. Choice: the candidate whose accepted set is most self-consistent, the lowest total χ² of odometry +
+   accepted loop closures over its expectation s · 3m (:meth:`_Folded.normalised`; of order 1 for a
+   consistent set, since s comes from the loop closures' residuals and the odometry's share of the χ²
+   comes on top). A set that bends the odometry to fit wrong loop closures pays for it in the odometry's
+   χ²; a wrong basin pays in the loop closures'.
 5. Group check (optional, ``check_rounds`` > 0; off by default — on the benchmark graphs it cost more
    time than it gained): loop closures that agree over short odometry segments form groups
    (:mod:`rsm_graph.study.groups`); a whole group is dropped when removing it lowers the total χ² of the
-   graph by more than χ²_{3k}(99 %) · s (k = its size): a group of wrong but mutually consistent loop
-   closures is paid for by bending the odometry, which a per-edge residual does not show.
-6. Choice: the screened method (support pre-screen, robust stage, relative fence; exact on the
-   Sünderhauf–Protzel protocols, where a robust stage from dead reckoning can fall into a wrong basin)
-   runs too, and of the three solutions (screened, steps 2 and 4) the answer is the one whose accepted
-   set is most self-consistent: the lowest total χ² of odometry + accepted loop closures over its
-   expectation s · 3m (:func:`normalised_chi2`). A set that bends the odometry to fit wrong loop
-   closures pays for it in the odometry's χ²; a wrong basin pays in the loop closures'.
+   graph by more than χ²_{3k}(99 %) · s (k = its size).
+6. Polish: least squares on the full graph with the chosen set, from the expanded folded solution, so
+   the answer is that set's least-squares optimum and not its first-order folded approximation.
 
 Per-edge gates are family-wise: with L loop closures a 1 − α/L quantile wrongly rejects α = 1 % of an
 inlier in expectation, so the rule is the same for 200 loop closures as for 3000.
@@ -62,8 +67,7 @@ class Verified:
     scale: float             # s of the gates
     groups: np.ndarray       # (L,) group label of each loop closure (its own index without a group check)
     groups_dropped: int
-    robust_poses: np.ndarray     # the robust stage's solution (step 2) …
-    robust_accepted: np.ndarray  # … and the loop closures it trusts (kernel weight ≥ 0.5)
+    chosen: str              # which candidate won (step 4): "screened", "robust", "regated" ("none": no loop closure)
 
 
 def _lm(fg, values, max_iterations=100, tol=1e-5):
@@ -75,25 +79,89 @@ def _lm(fg, values, max_iterations=100, tol=1e-5):
     return opt.optimize(), int(opt.iterations())
 
 
-def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig()) -> Verified:
-    """Steps 1–5 of the module docstring on ``graph`` from dead reckoning (ids, p0)."""
+def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig(), screen=None) -> Verified:
+    """Steps 1–6 of the module docstring on ``graph`` from dead reckoning (ids, p0); every solve runs on
+    the folded graph. ``screen``: the screened method's settings (:class:`rsm_graph.study.solve.ScreenConfig`)."""
+    from .solve import ScreenConfig
+
     folded = _Folded(graph, ids, p0, lc_index, cfg)
     L = len(lc_index)
     if L == 0:
-        return Verified(p0, np.zeros(0, bool), 0, 1.0, np.zeros(0, int), 0, p0, np.zeros(0, bool))
+        return Verified(p0, np.zeros(0, bool), 0, 1.0, np.zeros(0, int), 0, "none")
+    acc_s, kp_s = _screened(folded, graph, ids, p0, lc_index, screen or ScreenConfig())
+    candidates = [("screened", kp_s, acc_s)]
+    # the screened set stands when the noise model's family-wise χ² gate, at the set's own scale, passes
+    # every loop closure of it; otherwise the robust candidates compete with it
+    gate = chi2_isf((1 - P_GATE) / L, 3) * folded.scale(kp_s, acc_s)
+    if not acc_s.any() or (folded.residual2(kp_s)[acc_s] > gate).any():
+        candidates += _robust_candidates(folded, L, cfg)
+    score = [folded.normalised(kp, acc) for _, kp, acc in candidates]
+    chosen, kp, accepted = candidates[int(np.argmin(score))]
+    s = folded.scale(kp, accepted)
+    labels = (loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
+              if cfg.check_rounds > 0 else np.arange(L))
+    accepted, kp, dropped = _group_check(folded, kp, accepted, labels, s)
+    poses = folded.R.expand(kp)
+    if len(folded.R.key) < len(ids):
+        poses = _polish(folded, graph, ids, poses, lc_index[accepted])
+    return Verified(poses, accepted, folded.iterations, s, labels, dropped, chosen)
+
+
+def _polish(folded, graph, ids, poses, lc_edges):
+    """Least squares on the full graph (odometry + the accepted loop closures), from the expanded
+    solution: folding is exact only to first order, and this removes its centimetres, so the answer is
+    the least-squares optimum of the accepted set. Warm-started, it takes a few iterations."""
+    from .solve import FactorBank, to_values, values_to_array
+
+    bank = FactorBank(graph)
+    subset = np.sort(np.concatenate([np.nonzero(bank.odometry)[0], lc_edges]))
+    fg, _ = bank.factor_graph(ids[0], folded.R.dead[0], subset=subset)
+    res, it = _lm(fg, to_values(ids, poses))
+    folded.iterations += it
+    return values_to_array(res)
+
+
+def _robust_candidates(folded, L: int, cfg: VerifyConfig) -> list:
+    """Steps 2–4: Cauchy from dead reckoning (its trusted set), then the family-wise χ² gate and
+    re-gated least squares."""
     kp = folded.solve(np.ones(L, bool), cfg.kernel, quick=True)
     r2 = folded.residual2(kp)
     trusted, s = _trusted_scale(r2, cfg.kernel)
     # family-wise: with L tests, a 1 − α/L quantile wrongly rejects α inliers in expectation (α = 1 − P_GATE)
     gate = chi2_isf((1 - P_GATE) / L, 3) * s
-    accepted = r2 <= gate
-    robust_poses, robust_accepted = folded.R.expand(kp), trusted
-    accepted, kp = _regate(folded, kp, accepted, gate)
-    labels = (loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
-              if cfg.check_rounds > 0 else np.arange(L))
-    accepted, kp, dropped = _group_check(folded, kp, accepted, labels, s)
-    return Verified(folded.R.expand(kp), accepted, folded.iterations, s, labels, dropped, robust_poses,
-                    robust_accepted)
+    accepted, kp2 = _regate(folded, kp, r2 <= gate, gate)
+    return [("robust", kp, trusted), ("regated", kp2, accepted)]
+
+
+def _screened(folded, graph, ids, p0, lc_index, cfg):
+    """The screened method (:func:`rsm_graph.study.solve._screened`) on the folded graph: support screen,
+    Geman-McClure stage (restarted from least squares if it stays in the dead-reckoning basin), loose
+    gate, a second robust stage, then least squares re-gated by the robust fence. (accepted, key poses)"""
+    from .groups import supported
+    from .solve import CHI2_3DOF_999, regate, residual_scale, robust_fence2
+
+    kernel = "geman_mcclure"
+    sup = supported(graph, lc_index, cfg.support_radius, (ids, p0))
+    if not sup.any():
+        sup = np.ones(len(lc_index), dtype=bool)
+    kp = folded.solve(sup, kernel, quick=True)
+    r2 = folded.residual2(kp)
+    if np.mean(r2[sup] <= CHI2_3DOF_999) < 0.5:
+        kp = folded.solve(sup, kernel, start=folded.solve(sup, quick=True), quick=True)
+        r2 = folded.residual2(kp)
+    loose = r2 <= cfg.loose_gate * max(1.0, residual_scale(r2[sup]))
+    kp = folded.solve(loose, kernel, start=kp, quick=True)
+    r2 = folded.residual2(kp)
+    accepted = r2 <= robust_fence2(r2[loose], cfg.fence_k)
+    tried = accepted.copy()
+    for _ in range(cfg.max_rounds):
+        kp = folded.solve(accepted, start=kp)
+        r2 = folded.residual2(kp)
+        accepted, tried, settled = regate(accepted, tried, r2, robust_fence2(r2[accepted], cfg.fence_k),
+                                          cfg.leverage_band)
+        if settled:
+            break
+    return accepted, kp
 
 
 class _Folded:
@@ -123,6 +191,21 @@ class _Folded:
     def residual2(self, kp) -> np.ndarray:
         """Squared whitened residual of every loop closure at key poses ``kp``."""
         return self.R.residual2(kp, self.lcr)
+
+    def scale(self, kp, mask) -> float:
+        """s of the accepted loop closures: median r² / median χ²₃, capped at 1."""
+        if not mask.any():
+            return 1.0
+        return min(1.0, float(np.median(self.residual2(kp)[mask]) / CHI2_3_MEDIAN))
+
+    def normalised(self, kp, mask) -> float:
+        """Total χ² of odometry + the loop closures in ``mask`` over its expectation s · 3m (m accepted):
+        of order 1 for a self-consistent set, ≫ 1 for a set that bends the odometry to fit wrong ones.
+        The folded chains carry the χ² of their odometry (each chain edge is its chain's minimum)."""
+        m = int(mask.sum())
+        if m == 0:
+            return np.inf
+        return self.total(kp, mask) / (3 * m * max(self.scale(kp, mask), 1e-12))
 
     def total(self, kp, mask) -> float:
         """Total χ² of odometry + the loop closures in ``mask`` at key poses ``kp``."""
@@ -187,7 +270,7 @@ def _group_check(folded: _Folded, kp, accepted, labels, s: float):
 
 def normalised_chi2(graph, ids, poses, accepted, lc_index) -> float:
     """Total χ² of odometry + accepted loop closures over its χ² expectation s · 3m (m accepted, s their
-    scale capped at 1, as for the gates): ≈ 1 for a self-consistent set, ≫ 1 for a set that bends the
+    scale capped at 1, as for the gates): of order 1 for a self-consistent set, ≫ 1 for a set that bends the
     odometry to fit wrong loop closures."""
     from .solve import whitened_residual2
 
