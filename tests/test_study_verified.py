@@ -77,3 +77,17 @@ def test_gnc_tls_auto_threshold(laps):
     gnc = solve.solve(c.graph, solve.parse_method("gnc-tls-auto"))
     assert ate(gnc.poses, truth).rmse < 1.1 * free
     assert not (gnc.lc_accepted & c.is_outlier[gnc.lc_index]).any()
+
+
+def test_answer_is_the_least_squares_optimum_of_its_accepted_set(laps):
+    """The folded graph is exact only to first order; the polish makes the answer the full graph's
+    least-squares optimum with the accepted loop closures, which L2 on that subgraph reproduces."""
+    graph, _ = laps
+    c = inject(graph, parse_specs("aliasing:20", group_size=5, window=20, spacing=2), seed=2)
+    ours = solve.solve(c.graph, solve.parse_method("verified"))
+    keep = set(int(k) for k in ours.lc_index[ours.lc_accepted])
+    odo = c.graph.odometry_mask()
+    sub = PoseGraph2D(nodes={}, edges=tuple(e for k, (e, o) in enumerate(zip(c.graph.edges, odo)) if o or k in keep))
+    l2 = solve.solve(sub, solve.parse_method("none"))
+    assert l2.ids == ours.ids
+    np.testing.assert_allclose(ours.poses, l2.poses, atol=1e-4)
