@@ -190,25 +190,22 @@ def kernels_table(entry: dict) -> str:
 def real_kernels_table(real: dict) -> str:
     """Part 4 of benchmarks/kernels.py: every method on graphs with real or realistic wrong loop closures."""
     methods, graphs = real["methods"], real["graphs"]
-    rows = []
-    for name, g in graphs.items():
-        ref = "–" if g["reference_ate_m"] is None else f"{g['reference_ate_m']:.3f}"
-        rows.append([name, g["truth"], ref] + [f"{g['ate'][m]:.4g} [{g['ratio'][m]:.3g}] {g['seconds'][m]:.2f} s"
-                                               for m in methods])
+    rows = [[name, g["truth"], _f(g["reference_ate_m"], 3)] + [
+        f"{g['ate'][m]:.4g} [{g['ratio'][m]:.3g}] {g['seconds'][m]:.2f} s" for m in methods] for name, g in graphs.items()]
     rows.append(["median ratio", "", ""] + [f"{real['median_ratio'][m]:.3g}" for m in methods])
     checks = "\n".join(f"- {'PASS' if v['ok'] else 'FAIL'} {k}: " + ", ".join(
         f"{a} {b:.3g}" if isinstance(b, float) else f"{a} {b}" for a, b in v.items() if a not in ("ok", "per_graph"))
         for k, v in real["checks"].items())
     speed = real["checks"].get("ours_no_slower_than_2x_fastest_good", {}).get("per_graph", {})
-    speed_line = "; ".join(f"{n} {v['ratio']:.2f}× {v['fastest_good']}" for n, v in speed.items())
+    speed_line = "; ".join(f"{n} {v['ratio']:.2f}× {v['fastest_good']}" for n, v in speed.items()) or "–"
     return ("Graphs with real or realistic wrong loop closures (issue 19): ATE (m) [ratio to the best method "
             "on that graph] and seconds per method, one core. Reference ATE: outlier-free L2 for injected "
             "graphs, odometry alone for graphs as given and for M3500's odometry without its loop closures. "
             "\"free opt.\": scored against the outlier-free L2 optimum (no ground truth), where the best "
             "ATE is near 0 and ratios are large for millimetres.\n\n"
             + _table(["graph", "truth", "ref ATE"] + methods, rows)
-            + "\n\nChecks of the issue, our method = verified:\n\n" + checks
-            + (f"\n\nOur time over the fastest method within 1.1× of the best: {speed_line}." if speed_line else ""))
+            + f"\n\nChecks of the issue, our method = verified:\n\n{checks}\n\nOur time over the fastest "
+            f"method within 1.1× of the best: {speed_line}.")
 
 
 def reading_table(entry: dict) -> str:
@@ -254,6 +251,34 @@ def section(name: str, entry: dict) -> str:
 
 # ------------------------------------------------------------------------------------------ README lines
 
+def kernels_headline(results: dict[str, dict]) -> list[list[str]]:
+    """The README rows of benchmarks/kernels.py: the M3500 table and / or the real-graph table."""
+    rows, e = [], results.get("kernels")
+    if e is None:
+        return rows
+    if "m3500" in e["results"]:
+        m = e["results"]["m3500"]
+        by = {row["kernel"]: row for row in m["kernels"]}
+        # the benchmark's own baseline: the fastest plain kernel within 2 % of the outlier-free ATE
+        plain = [r for r in m["kernels"] if not r["kernel"].startswith(("screened", "gnc"))
+                 and r["ratio_to_free"] <= 1.02]
+        shown = [k for k in ("screened",) if k in by]
+        if plain:
+            shown.append(min(plain, key=lambda r: r["cpu_seconds"])["kernel"])
+        shown += [k for k in ("dcs", "none") if k in by and k not in shown]
+        rows.append([f"M3500 with {m['outliers']} wrong loop closures: ATE (outlier-free L2 "
+                     f"{m['outlier_free']['ate_m']:.4f} m) and CPU time",
+                     ", ".join(f"{k} {by[k]['ate_m']:.4f} m in {by[k]['cpu_seconds']:.1f} s" for k in shown),
+                     _command(e, "kernels")])
+    if "real" in e["results"]:
+        real = e["results"]["real"]
+        med = real["median_ratio"]
+        rows.append([f"kernel lab, {len(real['graphs'])} graphs with real or realistic wrong loop closures: median "
+                     f"ratio to the best method's ATE", ", ".join(f"{m} {med[m]:.3g}" for m in real["methods"])
+                     + f" (lowest: {min(med, key=med.get)})", _command(e, "kernels")])
+    return rows
+
+
 def headline(results: dict[str, dict]) -> str:
     """The README's short results table: one line per headline figure, each with its command."""
     rows = []
@@ -291,29 +316,7 @@ def headline(results: dict[str, dict]) -> str:
                      f"{sum(x['events'] for x in on)} / {sum(x['events'] for x in off)} events on "
                      f"{sum(x['events'] > 0 for x in on)} / {sum(x['events'] > 0 for x in off)} logs",
                      _command(e, "generalization")])
-    if "kernels" in results and "m3500" in results["kernels"]["results"]:
-        e = results["kernels"]
-        m = e["results"]["m3500"]
-        by = {row["kernel"]: row for row in m["kernels"]}
-        # the benchmark's own baseline: the fastest plain kernel within 2 % of the outlier-free ATE
-        plain = [r for r in m["kernels"] if not r["kernel"].startswith(("screened", "gnc"))
-                 and r["ratio_to_free"] <= 1.02]
-        shown = [k for k in ("screened",) if k in by]
-        if plain:
-            shown.append(min(plain, key=lambda r: r["cpu_seconds"])["kernel"])
-        shown += [k for k in ("dcs", "none") if k in by and k not in shown]
-        rows.append([f"M3500 with {m['outliers']} wrong loop closures: ATE (outlier-free L2 "
-                     f"{m['outlier_free']['ate_m']:.4f} m) and CPU time",
-                     ", ".join(f"{k} {by[k]['ate_m']:.4f} m in {by[k]['cpu_seconds']:.1f} s" for k in shown),
-                     _command(e, "kernels")])
-    if "kernels" in results and "real" in results["kernels"]["results"]:
-        e = results["kernels"]
-        real = e["results"]["real"]
-        med = real["median_ratio"]
-        best = min(med, key=med.get)
-        rows.append([f"kernel lab, {len(real['graphs'])} graphs with real or realistic wrong loop closures: median "
-                     f"ratio to the best method's ATE", ", ".join(f"{m} {med[m]:.3g}" for m in real["methods"])
-                     + f" (lowest: {best})", _command(e, "kernels")])
+    rows += kernels_headline(results)
     if "reading" in results:
         e = results["reading"]
         b = e["results"]["bag"]
