@@ -173,7 +173,7 @@ def pipeline_study(graph_path: Path, n: int) -> dict:
 
 
 REAL_METHODS = ["none", "huber", "cauchy", "tukey", "geman_mcclure", "dcs", "gnc-tls-auto", "screened", "verified"]
-QUICK_REAL_METHODS = ["none", "cauchy", "dcs", "gnc-tls-auto", "screened", "verified"]
+QUICK_REAL_METHODS = ["none", "cauchy", "dcs", "screened", "verified"]  # GNC: minutes per solve on M3500
 OURS = "verified"
 
 
