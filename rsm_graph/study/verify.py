@@ -23,8 +23,9 @@
    time than it gained): loop closures that agree over short odometry segments form groups
    (:mod:`rsm_graph.study.groups`); a whole group is dropped when removing it lowers the total χ² of the
    graph by more than χ²_{3k}(99 %) · s (k = its size).
-6. Polish: least squares on the full graph with the chosen set, from the expanded folded solution, so
-   the answer is that set's least-squares optimum and not its first-order folded approximation.
+6. Polish: the chosen candidate's own cost on the full graph (least squares on its set, or the robust
+   kernel for the robust candidate), from the expanded folded solution, so the answer is that cost's
+   optimum and not its first-order folded approximation.
 
 Per-edge gates are family-wise: with L loop closures a 1 − α/L quantile wrongly rejects α = 1 % of an
 inlier in expectation, so the rule is the same for 200 loop closures as for 3000.
@@ -103,22 +104,26 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig(),
     accepted, kp, dropped = _group_check(folded, kp, accepted, labels, s)
     poses = folded.R.expand(kp)
     if len(folded.R.key) < len(ids):
-        poses = _polish(folded, graph, ids, poses, lc_index[accepted])
+        poses, accepted = _polish(folded, graph, ids, poses, lc_index, accepted, chosen == "robust", cfg.kernel)
     return Verified(poses, accepted, folded.iterations, s, labels, dropped, chosen)
 
 
-def _polish(folded, graph, ids, poses, lc_edges):
-    """Least squares on the full graph (odometry + the accepted loop closures), from the expanded
-    solution: folding is exact only to first order, and this removes its centimetres, so the answer is
-    the least-squares optimum of the accepted set. Warm-started, it takes a few iterations."""
-    from .solve import FactorBank, to_values, values_to_array
+def _polish(folded, graph, ids, poses, lc_index, accepted, robust: bool, kernel: str):
+    """The chosen candidate's own cost on the full graph, from the expanded solution: folding is exact
+    only to first order, and this removes its centimetres. Least squares on odometry + the accepted loop
+    closures for the gated candidates; the robust kernel on all loop closures for the robust one (its
+    trusted set re-read at the result). Warm-started, it takes a few iterations."""
+    from .solve import FactorBank, to_values, values_to_array, whitened_residual2
 
     bank = FactorBank(graph)
-    subset = np.sort(np.concatenate([np.nonzero(bank.odometry)[0], lc_edges]))
-    fg, _ = bank.factor_graph(ids[0], folded.R.dead[0], subset=subset)
+    subset = None if robust else np.sort(np.concatenate([np.nonzero(bank.odometry)[0], lc_index[accepted]]))
+    fg, _ = bank.factor_graph(ids[0], folded.R.dead[0], kernel if robust else "none", subset=subset)
     res, it = _lm(fg, to_values(ids, poses))
     folded.iterations += it
-    return values_to_array(res)
+    poses = values_to_array(res)
+    if robust:
+        accepted, _ = _trusted_scale(whitened_residual2(graph, ids, poses, lc_index), kernel)
+    return poses, accepted
 
 
 def _robust_candidates(folded, L: int, cfg: VerifyConfig) -> list:
