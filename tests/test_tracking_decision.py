@@ -170,3 +170,44 @@ def test_pipeline_follows_clear_scans_through_an_odometry_glitch(clock):
     assert jumps(truth, res.poses, log.stamps) == []              # the estimate does not
     assert res.report.motion_prior.get("no prior" if clock else "overruled", 0) >= 1
     assert res.report.unsupported_jumps == ()
+
+
+def _long_corridor(duration=10.0):
+    # plain walls 2.4 m apart, both ends beyond the 8 m range: nothing in a scan tells where along the
+    # corridor the robot is, only its distance to the walls and its heading
+    import dataclasses
+
+    from rsm_graph.sim.lidar import LidarConfig, laser_pose
+    from rsm_graph.sim.motion import OdometryConfig
+    from rsm_graph.sim.simulate import SimConfig, generate, to_scans
+    from rsm_graph.sim.world import world_from_dict
+
+    world = world_from_dict({"name": "long corridor", "segments": [[0, 0, 200, 0], [200, 0, 200, 2.4],
+                                                                   [200, 2.4, 0, 2.4], [0, 2.4, 0, 0]],
+                             "route": [[90, 1.2], [150, 1.2]]})
+    cfg = SimConfig(duration=duration, movers=False, lidar=LidarConfig(range_max=8.0),
+                    odometry=dataclasses.replace(OdometryConfig(), slip_per_min=0.0))
+    log = generate(world, cfg, seed=2)
+    return log, to_scans(log), log.laser_truth(), laser_pose(log.odom, log.lidar)
+
+
+def test_pipeline_follows_sound_odometry_where_the_scans_are_ambiguous():
+    # the scan matcher alone cannot measure motion along a plain corridor; with sound wheel odometry the
+    # estimate must follow the odometry there, with no jump and no larger error than the odometry's own
+    import dataclasses
+
+    from rsm_graph.metrics import ate
+    from rsm_graph.pipeline import load_config, run_scans
+
+    log, scans, truth, odom = _long_corridor()
+    cfg = load_config(overrides={"loop_closure": {"enabled": False}})
+    travelled = float(np.hypot(*(truth[-1, :2] - truth[0, :2])))
+    assert travelled > 5.0
+    blind = run_scans([dataclasses.replace(s, odom=None) for s in scans], cfg)  # the scans alone
+    along = lambda p: float(se2.between(p[0], p[-1])[0])  # noqa: E731 - progress along the corridor
+    assert abs(along(blind.poses) - along(truth)) > 0.25 * travelled  # the premise: the scans are ambiguous
+    res = run_scans(scans, cfg)
+    assert jumps(truth, res.poses, log.stamps) == []
+    assert abs(along(res.poses) - along(truth)) <= abs(along(odom) - along(truth)) + 0.05
+    assert ate(res.poses, truth).rmse <= ate(odom, truth).rmse + 0.05
+    assert res.report.unsupported_jumps == ()
