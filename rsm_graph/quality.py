@@ -102,10 +102,12 @@ def quality_report(graph, poses, stamps, keyframe_actions, torn_stamps, marginal
     for n, e in enumerate(graph.edges):
         if e.kind not in ("loop", "match"):
             continue
+        c, lev, std = whitened_chi2(e, poses[index[e.i]], poses[index[e.j]]), None, None
         if marginals is not None:
-            c, lev, std = marginals.residual(n + 1)  # factor 0 is the gauge prior
-        else:
-            c, lev, std = whitened_chi2(e, poses[index[e.i]], poses[index[e.j]]), None, None
+            try:
+                c, lev, std = marginals.residual(n + 1)  # factor 0 is the gauge prior
+            except RuntimeError:  # GTSAM could not form this joint marginal: the plain χ² stands
+                pass
         if e.kind == "match":
             matches.append((c, lev, std))
         else:

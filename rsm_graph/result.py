@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -174,6 +175,10 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict, 
     jumps = _unsupported_jumps(g, solution.poses, config)
     seconds = dict(timings, read=timings["read"] + st.read_s, matching=timings["matching"] + st.matching_s,
                    optimization=timings["optimization"] + ls.optimization_s)
+    t0 = time.perf_counter()
+    quality = quality_report(g, solution.poses, [kf.stamp for kf in kfs], [m[0] for m in st.keyframe_matches],
+                             [kfs[t.j].stamp for t in torn], marginals)
+    seconds["quality"] = time.perf_counter() - t0
     return RunReport(
         log=source, scans=len(stamps), keyframes=len(kfs),
         duration_s=float(stamps[-1] - stamps[0]) if stamps else 0.0,
@@ -198,8 +203,7 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict, 
         motion_prior=dict(sorted(st.prior_choices.items())),
         timings_s={k: round(v, 4) for k, v in seconds.items()},
         config=to_dict(config),
-        quality=quality_report(g, solution.poses, [kf.stamp for kf in kfs], [m[0] for m in st.keyframe_matches],
-                               [kfs[t.j].stamp for t in torn], marginals))
+        quality=quality)
 
 
 def _unsupported_jumps(graph, poses, config):

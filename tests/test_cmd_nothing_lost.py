@@ -18,8 +18,8 @@ import pytest
 from rsm_graph.atomic import OUTPUT_MARKER
 from rsm_graph.cli import main
 
-RUN_OUTPUTS = {"trajectory.tum", "keyframes.tum", "graph.g2o", "map.pgm", "map.yaml", "trajectory.png",
-               "report.json"}
+RUN_OUTPUTS = {"trajectory.tum", "keyframes.tum", "keyframes_covariance.txt", "graph.g2o", "map.pgm", "map.yaml",
+               "trajectory.png", "report.json", "report.html"}
 
 
 @pytest.fixture(scope="module")

@@ -80,6 +80,7 @@ def test_run_writes_every_output_with_one_pose_per_scan(short_log, tmp_path):
     assert q["match_summary"]["edges"] == report["edges"]["match"]
     assert q["odometry_only_steps"] == report["edges"]["keyframe_matches"]["dropped"]
     assert q["position_sigma_m"]["max"] > 0
+    assert q["match_summary"]["standardized_edges"] > 0 and "quality" in report["timings_s"]
     import gtsam
 
     graph, initial = gtsam.readG2o(str(out / "graph.g2o"), False)
