@@ -66,3 +66,18 @@ def test_bad_config_and_input():
         PersistenceConfig(p_static=0.3, p_dynamic=0.5)
     with pytest.raises(ValueError, match="points"):
         PersistenceFilter().evaluate(np.zeros((3, 3)), (0, 0, 0))
+
+
+def test_a_beam_passing_beside_a_body_edge_is_no_miss():
+    # the previous scan: a box up to bearing 0 at 3 m, a far wall at 8 m beyond its edge
+    k = np.arange(-50, 51)
+    bearings = 0.01 * k
+    ranges = np.where(k <= 0, 3.0, 8.0)
+    pf = PersistenceFilter(PersistenceConfig(window=1, radius=0.015))
+    pf.update(np.c_[ranges * np.cos(bearings), ranges * np.sin(bearings)], (0.0, 0.0, 0.0))
+    # at the box's edge (its nearest previous beam, 0.01 rad on, passed beside it) and 2.5 beams further
+    # out (both neighbouring beams passed through: free space then)
+    b = np.array([0.006, 0.025])
+    res = pf.evaluate(np.c_[3.0 * np.cos(b), 3.0 * np.sin(b)], (0.0, 0.0, 0.0))
+    assert (res.hits == 0).all()
+    assert res.misses.tolist() == [0, 1]

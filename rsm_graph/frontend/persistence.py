@@ -4,8 +4,9 @@ Each current point is carried into every stored previous scan's frame (using the
 previous scan testifies about it:
 
 * **hit** – a previous return lies within ``radius``: the point persisted;
-* **miss** – a previous beam at the same bearing (within ``beam_tolerance``) reached *beyond* the point
-  by more than ``radius``: that beam went through the place where the point is now, so it was free then;
+* **miss** – the two previous beams on either side of the point's bearing (each within
+  ``beam_tolerance``) both reached *beyond* the point by more than ``radius``: the place where the point
+  is now lay inside the free space between them, so it was free then;
 * otherwise (occluded by something nearer, outside the previous field of view, no return) the previous
   scan says nothing.
 
@@ -61,18 +62,24 @@ def _store(points, pose) -> _Stored:
 
 
 def _testimony(prev: _Stored, q: np.ndarray, cfg: PersistenceConfig):
-    """(hit, miss) booleans for points ``q`` already expressed in the previous scan's frame."""
+    """(hit, miss) booleans for points ``q`` already expressed in the previous scan's frame.
+
+    A miss needs the two previous beams that straddle the point's bearing (each within
+    ``beam_tolerance`` of it) to have both reached beyond it by more than ``radius``: the point lies inside
+    the free wedge between them. One beam alone is not enough: next to the edge of a body a beam may pass
+    just beside the point while its neighbour ends on the body, and that edge has not moved.
+    """
     dist, _ = prev.tree.query(q, k=1, distance_upper_bound=cfg.radius)
     hit = np.isfinite(dist)
     b = np.arctan2(q[:, 1], q[:, 0])
     r = np.hypot(q[:, 0], q[:, 1])
     n = len(prev.bearing)
-    j = np.clip(np.searchsorted(prev.bearing, b), 1, n - 1)
-    # nearest previous beam in bearing: compare the neighbours on either side
-    left_closer = np.abs(b - prev.bearing[j - 1]) < np.abs(prev.bearing[j] - b)
-    j = np.where(left_closer, j - 1, j)
-    close = np.abs(se2.wrap_angle(b - prev.bearing[j])) <= cfg.beam_tolerance
-    miss = ~hit & close & (prev.range[j] > r + cfg.radius)
+    j = np.searchsorted(prev.bearing, b)
+    left, right = (j - 1) % n, j % n   # wraps round for a full-circle scanner
+    close = ((np.abs(se2.wrap_angle(b - prev.bearing[left])) <= cfg.beam_tolerance)
+             & (np.abs(se2.wrap_angle(prev.bearing[right] - b)) <= cfg.beam_tolerance))
+    beyond = np.minimum(prev.range[left], prev.range[right]) > r + cfg.radius
+    miss = ~hit & close & beyond
     return hit, miss
 
 
