@@ -17,7 +17,9 @@ For every case and configuration variant, in the same run:
   reference; missed walls: occupied in the reference, not occupied in the run's map. "before" maps
   every return, "after" the static ones (the default), "oracle" excludes exactly the beams the simulator
   labels as on a moving body (the floor label-based exclusion can reach: a parked cart, a pallet before
-  it is relocated or a door at rest are in the log but not in the static world);
+  it is relocated or a door at rest are in the log but not in the static world). "Mover ghosts" are the
+  ghosts that are not such bodies at rest: cells that the log's own scans at the true poses, without the
+  simulator's mover beams, do not show occupied either (trails of moving bodies, misplaced cells);
 * ATE rmse (after SE(2) alignment) of the run and of the wheel odometry.
 
 Variants (``--variants``): ``default``; ``prior`` (dynamics.prior_weights: the online persistence prior in
@@ -47,12 +49,14 @@ VARIANTS = {"default": {}, "prior": {"dynamics": {"prior_weights": True}},
             "em": {"matcher": {"kernel": "em"}}, "trim": {"matcher": {"keep_ratio": 0.8}}}
 
 
-def map_scores(grid, ref, tolerance: int = 1) -> tuple[int, int]:
-    """(ghost cells, missed-wall cells) of ``grid`` against the reference grid ``ref``, cell by cell
-    through world coordinates (the two grids have their own extents). A wall drawn one cell off is
-    neither: a ghost is an occupied cell whose reference cell is free and has no occupied reference cell
+def map_scores(grid, ref, tolerance: int = 1, logged=None) -> tuple[int, int, int]:
+    """(ghost cells, mover ghost cells, missed-wall cells) of ``grid`` against the reference grid ``ref``,
+    cell by cell through world coordinates (the grids have their own extents). A wall drawn one cell off
+    is neither: a ghost is an occupied cell whose reference cell is free and has no occupied reference cell
     within ``tolerance`` cells; a missed wall is an occupied reference cell with no occupied cell of
-    ``grid`` within ``tolerance`` cells."""
+    ``grid`` within ``tolerance`` cells. A mover ghost is a ghost that the ``logged`` grid (the log's own
+    scans at the true poses without the beams on moving bodies) does not have occupied within
+    ``tolerance`` either: not a body at rest while seen, but a trail of a moving one or a misplaced cell."""
     from scipy.ndimage import binary_dilation
 
     def lookup(g, xy, t):
@@ -72,10 +76,11 @@ def map_scores(grid, ref, tolerance: int = 1) -> tuple[int, int]:
         return np.column_stack([g.origin[0] + (c + 0.5) * g.resolution, g.origin[1] + (r + 0.5) * g.resolution])
 
     occ = centres(grid, grid.trinary() == 1)
-    ghosts = int(np.count_nonzero(lookup(ref, occ, near_occupied(ref)) == 0))
+    ghost = lookup(ref, occ, near_occupied(ref)) == 0
+    mover = ghost if logged is None else ghost & (lookup(logged, occ, near_occupied(logged)) != 1)
     walls = centres(ref, ref.trinary() == 1)
     missed = int(np.count_nonzero(lookup(grid, walls, near_occupied(grid)) != 1))
-    return ghosts, missed
+    return int(np.count_nonzero(ghost)), int(np.count_nonzero(mover)), missed
 
 
 def run_case(name, world, seed, duration, variants) -> list[dict]:
@@ -112,24 +117,27 @@ def run_case(name, world, seed, duration, variants) -> list[dict]:
         kposes = se2.compose(T, res.keyframe_poses)
         kscans = [scans[i] for i in kf]
         ref = build_grid(gt[kf], [static_scans[i] for i in kf], frame="laser")
+        logged = build_grid(gt[kf], kscans, frame="laser", hit_masks=[~log.on_mover[i] for i in kf])
         all_map = build_grid(kposes, kscans, frame="laser")
         static_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~res.labels[i] for i in kf])
         oracle_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~log.on_mover[i] for i in kf])
-        g0, m0 = map_scores(all_map, ref)
-        g1, m1 = map_scores(static_map, ref)
-        g2, _ = map_scores(oracle_map, ref)
+        g0, v0, m0 = map_scores(all_map, ref, logged=logged)
+        g1, v1, m1 = map_scores(static_map, ref, logged=logged)
+        g2, v2, m2 = map_scores(oracle_map, ref, logged=logged)
         rows.append(dict(case=name, variant=variant, scans=len(scans), seconds=round(seconds, 1),
                          label_s=res.report.timings_s.get("labels", 0.0),
                          p_before=before.precision, r_before=before.recall,
                          p_after=after.precision, r_after=after.recall,
-                         ghosts_before=g0, ghosts_after=g1, ghosts_oracle=g2, missed_before=m0, missed_after=m1,
+                         ghosts_before=g0, ghosts_after=g1, ghosts_oracle=g2, movers_before=v0, movers_after=v1,
+                         movers_oracle=v2, missed_before=m0, missed_after=m1, missed_oracle=m2,
                          ate=a.rmse, ate_odom=ate_odom))
         print(_line(rows[-1]), flush=True)
     return rows
 
 
 COLS = ("case", "variant", "scans", "seconds", "p_before", "r_before", "p_after", "r_after", "ghosts_before",
-        "ghosts_after", "ghosts_oracle", "missed_before", "missed_after", "ate", "ate_odom")
+        "ghosts_after", "ghosts_oracle", "movers_before", "movers_after", "movers_oracle", "missed_before",
+        "missed_after", "missed_oracle", "ate", "ate_odom")
 
 
 def _line(row) -> str:
@@ -170,8 +178,11 @@ def main() -> int:
         summary[v] = med
         print(f"  {v:8s} labels before P {med['p_before']:.3f} R {med['r_before']:.3f} -> after P "
               f"{med['p_after']:.3f} R {med['r_after']:.3f}; ghosts {med['ghosts_before']:.0f} -> "
-              f"{med['ghosts_after']:.0f} (ratio {med['ghosts_after'] / max(med['ghosts_before'], 1):.2f}); "
-              f"missed walls {med['missed_before']:.0f} -> {med['missed_after']:.0f}; "
+              f"{med['ghosts_after']:.0f} (ratio {med['ghosts_after'] / max(med['ghosts_before'], 1):.2f}, oracle "
+              f"{med['ghosts_oracle']:.0f}); mover ghosts {med['movers_before']:.0f} -> {med['movers_after']:.0f} "
+              f"(ratio {med['movers_after'] / max(med['movers_before'], 1):.2f}, oracle {med['movers_oracle']:.0f}); "
+              f"missed walls {med['missed_before']:.0f} -> {med['missed_after']:.0f} (oracle "
+              f"{med['missed_oracle']:.0f}); "
               f"ATE {med['ate']:.3f} m (odometry {med['ate_odom']:.3f} m)")
     for r in rows:
         if r["case"] == "office-crowd":

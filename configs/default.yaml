@@ -29,7 +29,7 @@ dynamics:
   window: 10
   stride: 5
   prior_weights: false
-  static_map: false
+  static_map: true
 odometry:
   sigma_xy: 0.02
   sigma_xy_per_m: 0.1

@@ -61,9 +61,9 @@ def _grid(result):
     # keyframe poses are laser poses: the grid must not apply the laser offset again
     scans = list(result.keyframe_scans)
     masks = None
-    if result.labels is not None and result.config.dynamics.static_map:
+    if result.keyframe_labels is not None:
         # dynamic returns mark nothing occupied (their rays still clear what they cross)
-        masks = [~result.labels[i] for i in result.keyframe_indices]
+        masks = [~d for d in result.keyframe_labels]
     plan = plan_grid(result.keyframe_poses, scans, resolution=result.config.output.map_resolution, frame="laser")
     grid = build_grid(result.keyframe_poses, scans, resolution=plan.resolution, frame="laser",
                       max_range=plan.max_range, hit_masks=masks)

@@ -49,9 +49,10 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
     t_start = time.perf_counter()
     tracker = Tracker(config)
     closer = loop_closer(tracker, config)
-    kept = []  # every scan, for the dynamic labels
+    kept = []  # every scan, for the dynamic labels (of every scan, or of the map's keyframes)
+    labelling = config.dynamics.labels or _map_labelled(config)
     for scan in _timed(scans, timings):
-        if config.dynamics.labels:
+        if labelling:
             kept.append(scan)
         keyframe = tracker.add_scan(scan)
         if keyframe is not None and closer.due(keyframe):
@@ -72,20 +73,35 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
     t0 = time.perf_counter()
     poses = tracker.scan_poses(solution.poses)
     timings["poses"] = time.perf_counter() - t0
-    labels = None
-    if config.dynamics.labels:
-        t0 = time.perf_counter()
-        d = config.dynamics
-        labels = tuple(label_scans(kept, poses, config.matcher.persistence, d.window, d.stride))
-        timings["labels"] = time.perf_counter() - t0
+    kfs = tracker.keyframes
+    labels, map_labels = _labels(config, kept, poses, [kf.scan_index for kf in kfs], timings) if labelling \
+        else (None, None)
     timings["total"] = time.perf_counter() - t_start
     report = build_report(tracker, closer, solution, config, source, timings)
     if labels is not None:
         report = dataclasses.replace(report, dynamic_labels=counts(kept, labels))
-    kfs = tracker.keyframes
     return RunResult(np.array(tracker.scans.stamps), poses, np.array([kf.stamp for kf in kfs]), solution.poses,
                      np.array([kf.scan_index for kf in kfs]), tracker.graph, report, closer.kept(),
-                     tuple(kf.scan for kf in kfs), config, labels)
+                     tuple(kf.scan for kf in kfs), config, labels, map_labels)
+
+
+def _map_labelled(config) -> bool:
+    """Whether the run's grid (map.pgm, trajectory.png) is drawn from the static returns."""
+    return config.dynamics.static_map and (config.output.map or config.output.png)
+
+
+def _labels(config, scans, poses, keyframe_scans, timings):
+    """(labels of every scan or None, labels of the keyframes for the static map or None), timed."""
+    t0 = time.perf_counter()
+    d, persistence = config.dynamics, config.matcher.persistence
+    labels = map_labels = None
+    if d.labels:
+        labels = tuple(label_scans(scans, poses, persistence, d.window, d.stride))
+    if _map_labelled(config):
+        map_labels = tuple(labels[i] for i in keyframe_scans) if labels is not None else \
+            tuple(label_scans(scans, poses, persistence, d.window, d.stride, only=keyframe_scans))
+    timings["labels"] = time.perf_counter() - t0
+    return labels, map_labels
 
 
 def loop_closer(tracker: Tracker, config: PipelineConfig) -> LoopCloser:

@@ -134,6 +134,8 @@ class RunResult:
     keyframe_scans: tuple  # the keyframes' Scan objects (for the occupancy map)
     config: object  # config.PipelineConfig
     labels: tuple | None = None  # per scan a bool array over its beams: dynamic returns (None: not labelled)
+    #: per keyframe, the dynamic returns the map leaves out (None: the map keeps every return)
+    keyframe_labels: tuple | None = None
 
 
 def build_report(tracker, closer, solution, config, source: str, timings: dict) -> RunReport:

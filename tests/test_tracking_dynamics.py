@@ -148,7 +148,7 @@ def test_prior_weights_and_labels_switches_change_the_run():
     assert not np.allclose(on.poses, off.poses, atol=1e-9)
 
 
-def test_map_command_excludes_dynamic_returns_when_asked(tmp_path):
+def test_map_command_excludes_dynamic_returns_unless_told_to_keep_them(tmp_path):
     from rsm_graph.cli import main
     from rsm_graph.io.mapfile import read_pgm
     from rsm_graph.sim.simulate import write_log
@@ -157,7 +157,25 @@ def test_map_command_excludes_dynamic_returns_when_asked(tmp_path):
                   route=((1.0, 3.0), (3.0, 3.0)))
     paths = write_log(generate(world, replace(SimConfig(), duration=3.0), seed=3), tmp_path, "room")
     common = [str(paths["log"]), str(paths["gt"]), "--frame", "laser"]
-    assert main(["map", *common, "--out", str(tmp_path / "static"), "--static"]) == 0
-    assert main(["map", *common, "--out", str(tmp_path / "all")]) == 0
+    assert main(["map", *common, "--out", str(tmp_path / "static")]) == 0
+    assert main(["map", *common, "--out", str(tmp_path / "all"), "--keep-dynamic"]) == 0
     occupied = [int(np.count_nonzero(read_pgm(tmp_path / d / "map.pgm") == 0)) for d in ("static", "all")]
+    assert occupied[0] < occupied[1]
+
+
+def test_the_run_map_leaves_movers_out_by_default(tmp_path):
+    from rsm_graph.io.mapfile import read_pgm
+
+    # a person walking ahead of the robot, slower than it: the trail is not all seen free again
+    world = _room(movers=[{"kind": "person", "path": [[3.5, 3.0], [9.5, 3.0]], "speed": 0.5}],
+                  route=((1.0, 3.0), (3.0, 3.0)))
+    scans = to_scans(generate(world, replace(SimConfig(), duration=3.0), seed=3))
+    default = run_scans(scans, load_config(None, {"keyframes": {"distance": 0.2}}))
+    assert default.labels is None and len(default.keyframe_labels) == len(default.keyframe_indices)
+    assert sum(int(d.sum()) for d in default.keyframe_labels) > 20     # the person's returns
+    every = run_scans(scans, load_config(None, {"keyframes": {"distance": 0.2}, "dynamics": {"static_map": False}}))
+    assert every.keyframe_labels is None
+    np.testing.assert_array_equal(default.poses, every.poses)          # the map's choice leaves the poses alone
+    occupied = [int(np.count_nonzero(read_pgm(write_outputs(r, tmp_path / name) / "map.pgm") == 0))
+                for r, name in ((default, "static"), (every, "all"))]
     assert occupied[0] < occupied[1]

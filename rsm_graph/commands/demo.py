@@ -186,8 +186,9 @@ def _write_demo(out, inputs, result, base, trajectories, summary, log) -> list:
             write_tum(tmp / "trajectory_l2.tum", base[0], base[1])
         plan = plan_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
                          resolution=config.output.map_resolution)
+        masks = None if result.keyframe_labels is None else [~d for d in result.keyframe_labels]
         grid = build_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
-                          resolution=plan.resolution, max_range=plan.max_range)
+                          resolution=plan.resolution, max_range=plan.max_range, hit_masks=masks)
         kf = result.keyframe_poses
         plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories=trajectories,
                             loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],

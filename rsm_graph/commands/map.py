@@ -1,12 +1,15 @@
 """`rsm-graph map`: occupancy grid (PGM + YAML for map_server) and a PNG from a log and any trajectory."""
 from __future__ import annotations
 
+import argparse
+
 from ._logargs import add_log_arguments, check_numbers, open_log, skipped_note
 
 HELP = "build an occupancy grid (map.pgm + map.yaml) and map.png from a log and a TUM trajectory"
 DESCRIPTION = (HELP + ". Each scan is placed at the trajectory pose with the nearest stamp (within --tol); "
-               "scans without one are left out. With --static, returns that temporal persistence labels dynamic "
-               "(moving people, carts) mark no cell occupied. The output folder is replaced atomically.")
+               "scans without one are left out. Returns that temporal persistence labels dynamic (moving people, "
+               "carts) mark no cell occupied, their rays still clear the cells they cross, unless --keep-dynamic. "
+               "The output folder is replaced atomically.")
 
 
 def add_arguments(parser) -> None:
@@ -21,10 +24,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--beam-step", type=int, default=1, metavar="K", help="use every k-th beam")
     parser.add_argument("--max-range", type=float, metavar="M",
                         help="clip beams to this range (m) (default: no clipping)")
-    parser.add_argument("--static", action="store_true",
-                        help="map the static returns only: returns labelled dynamic by temporal persistence "
-                             "(against the neighbouring scans, at the trajectory's poses) mark nothing occupied "
-                             "(default: every return)")
+    parser.add_argument("--keep-dynamic", action="store_true",
+                        help="map every return, also those temporal persistence labels dynamic (against the "
+                             "neighbouring scans, at the trajectory's poses); by default they mark nothing occupied")
+    parser.add_argument("--static", action="store_true", help=argparse.SUPPRESS)  # the default; kept for scripts
     parser.add_argument("--title", help="PNG title (default: the log's file name)")
 
 
@@ -62,7 +65,7 @@ def main(args) -> int:
                        f"(log stamps {span[0]:.3f} to {span[1]:.3f}; trajectory stamps {float(stamps[0]):.3f} to "
                        f"{float(stamps[-1]):.3f})")
     kw = dict(frame=args.frame, scan_step=args.scan_step, beam_step=args.beam_step)
-    masks = _static_masks(used_scans, np.array(used_poses), args.frame) if args.static else None
+    masks = None if args.keep_dynamic else _static_masks(used_scans, np.array(used_poses), args.frame)
     plan = plan_grid(np.array(used_poses), used_scans, resolution=args.resolution, max_range=args.max_range, **kw)
     grid = build_grid(np.array(used_poses), used_scans, resolution=plan.resolution, max_range=plan.max_range,
                       hit_masks=masks, **kw)

@@ -39,10 +39,10 @@ class DynamicsConfig:
     prior_weights: bool = field(default=False, metadata=dict(
         help="while tracking, weight each scan's points in the match by their persistence P(static) "
              "against the last matcher.persistence.window tracked scans"))
-    static_map: bool = field(default=False, metadata=dict(
-        help="with labels, build map.pgm from the static returns only (false: every return, movers leave "
-             "trails). Off by default: on the simulator's worlds it removes fewer ghost cells than the wall "
-             "cells it loses (benchmarks/dynamic.py)"))
+    static_map: bool = field(default=True, metadata=dict(
+        help="build map.pgm (and trajectory.png's map) from the static returns: the keyframes' returns labelled "
+             "dynamic by the same test mark nothing occupied, their rays still clear free space (false: every "
+             "return, movers leave trails)"))
 
 
 class OnlinePrior:
@@ -65,12 +65,13 @@ class OnlinePrior:
             self.filter.add(points, world_pose)
 
 
-def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5) -> list[np.ndarray]:
+def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5, only=None) -> list[np.ndarray]:
     """Per scan, a bool array over its beams: True where the valid beam's return is dynamic.
 
     ``poses`` (N, 3) are world_T_laser of the scans; ``persistence`` is a PersistenceConfig (the test's
     radius, p_s, p_d, tau, beam tolerance; its own window is not used: ``window`` scans are compared on
-    each side). Invalid beams (no return) are False.
+    each side). Invalid beams (no return) are False. ``only``: label just these scan indices (the map's
+    keyframes), still against all their neighbours; the list then holds one array per index given.
     """
     from ..frontend.persistence import PersistenceFilter, log_likelihood_ratio
 
@@ -78,16 +79,19 @@ def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5) ->
     scans = list(scans)
     if len(poses) != len(scans):
         raise ValueError(f"label_scans: {len(poses)} poses for {len(scans)} scans")
-    points = [np.asarray(s.points(), dtype=float) for s in scans]
-    one = replace(persistence, window=1)
-    filters = []
-    for k, pts in enumerate(points):
-        f = PersistenceFilter(one)
-        f.add(pts, poses[k])
-        filters.append(f)
-    out = []
     n = len(scans)
-    for k, scan in enumerate(scans):
+    todo = range(n) if only is None else [int(k) for k in only]
+    needed = sorted({o for k in todo for j in range(-window, window + 1) for o in [k + j * stride] if 0 <= o < n})
+    points = {k: np.asarray(scans[k].points(), dtype=float) for k in needed}
+    one = replace(persistence, window=1)
+    filters = {}
+    for k in needed:
+        f = PersistenceFilter(one)
+        f.add(points[k], poses[k])
+        filters[k] = f
+    out = []
+    for k in todo:
+        scan = scans[k]
         pts = points[k]
         flags = np.zeros(len(scan.ranges), dtype=bool)
         if len(pts):
