@@ -6,7 +6,7 @@
 
 For each log: raw odometry (baseline, same run), the full pipeline (configs/LOG.yaml: the defaults plus the
 log's sensor facts), odometry-only mode (loop closures off), kernels none / Huber / Tukey, the edge policy
-off, and full / odometry-only without de-skewing (the per-log sweep time set to 0). Errors are the relation
+off, the scan matcher's EM mixture (matcher.kernel: em), and full / odometry-only without de-skewing (the per-log sweep time set to 0). Errors are the relation
 metric of Kümmerle et al. 2009 (mean ± std of |translation| and |rotation| over all relations);
 "x real" is the log's duration divided by the pipeline's CPU time (one process, one core; the wall time
 is shown too and is larger when other jobs share the machine).
@@ -39,6 +39,8 @@ VARIANTS = {
     "kernel huber": {"backend": {"kernel": "huber"}},
     "kernel tukey": {"backend": {"kernel": "tukey"}},
     "edge policy off": {"edge_policy": {"enabled": False}},
+    # the scan matcher's Gaussian + uniform mixture (EM responsibilities) instead of its robust kernel
+    "matcher em": {"matcher": {"kernel": "em"}},
     # the per-log configs state the scanner's sweep time; these show what de-skewing contributes
     "full no-deskew": {"sensor": {"scan_duration": 0.0}},
     "odom-only no-deskew": {"loop_closure": {"enabled": False}, "sensor": {"scan_duration": 0.0}},
