@@ -106,6 +106,10 @@ def test_parked_cart_is_static():
         hit.append(d[s.valid][near])
     cart = np.concatenate(hit)
     assert len(cart) > 200 and cart.mean() < 0.02
+    # and it is in the map of the static returns: the face towards the robot's lane, cell by cell
+    grid = build_grid(log.laser_truth(), scans, frame="laser", hit_masks=[~d for d in labels])
+    face = np.column_stack([np.arange(4.45, 5.6, 0.05), np.full(23, 2.8)])
+    assert _cells_near(grid, face, 0.06) >= 20
 
 
 def test_door_open_between_laps_is_cleared():
