@@ -158,6 +158,8 @@ class RunResult:
     keyframe_covariances: np.ndarray | None = None
     #: per keyframe after the first: (edge-policy action, inlier ratio, condition number) of its match
     keyframe_matches: tuple = ()
+    #: per keyframe, the dynamic returns the map leaves out (None: the map keeps every return)
+    keyframe_labels: tuple | None = None
 
 
 def build_report(tracker, closer, solution, config, source: str, timings: dict, marginals=None) -> RunReport:
