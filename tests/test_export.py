@@ -18,7 +18,10 @@ def run(tmp_path_factory):
     d = tmp_path_factory.mktemp("export")
     assert cli.main(["simulate", "corridor", "--seed", "1", "--duration", "20", "--out", str(d), "--name", "c"]) == 0
     log = d / "c.clf.gz"
-    assert cli.main(["run", str(log), "--out", str(d / "run"), "--no-progress"]) == 0
+    # the run's map of every return, so that the exported log, mapped with --keep-dynamic, must give it exactly
+    # (the static map's labels are tested against neighbouring scans the corrected log no longer holds)
+    (d / "all.yaml").write_text("dynamics:\n  static_map: false\n")
+    assert cli.main(["run", str(log), "--out", str(d / "run"), "--no-progress", "--config", str(d / "all.yaml")]) == 0
     stamps, lasers = read_tum(d / "run" / "trajectory.tum")
     scans = list(read_scans(log))
     bases = np.array([se2.compose(p, se2.inverse(s.laser_offset)) for s, p in zip(scans, lasers)])
@@ -43,7 +46,7 @@ def test_corrected_carmen_log_holds_the_estimate_and_gives_the_runs_map(run, tmp
         orig = by_stamp[s.stamp]
         assert np.array_equal(s.ranges, orig.ranges) and np.allclose(s.angles, orig.angles, atol=1e-12)
         np.testing.assert_allclose(s.laser_offset, orig.laser_offset, atol=1e-12)
-    assert cli.main(["map", str(out), "--out", str(tmp_path / "map")]) == 0
+    assert cli.main(["map", str(out), "--out", str(tmp_path / "map"), "--keep-dynamic"]) == 0
     assert (tmp_path / "map" / "map.pgm").read_bytes() == (run["run"] / "map.pgm").read_bytes()
     assert (tmp_path / "map" / "map.yaml").read_text() == (run["run"] / "map.yaml").read_text()
 
