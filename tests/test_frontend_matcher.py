@@ -212,3 +212,21 @@ def test_scalar_3x3_solve_matches_numpy():
         h, g = a.T @ a, rng.normal(size=3)
         np.testing.assert_allclose(solve3(h, g, 1e-9), np.linalg.solve(h + 1e-9 * np.eye(3), g), rtol=1e-9)
     assert solve3(np.zeros((3, 3)), np.ones(3), 0.0) is None
+
+
+def test_thinned_search_finds_the_walls_when_close_movers_dominate_the_beams():
+    """A room with a third of the returns on people and carts near the robot and a guess 0.9 m / 26 deg
+    off: scored on every beam the correlative search's winners are the movers' alignments; scored on
+    the evenly spaced source (search_thinned) it also proposes the walls' alignment, which the choice
+    among the refined candidates then takes."""
+    pair = scene_pair("room", 90068, 0.35, beams=271, fov=2 * np.pi, max_range=12.0, noise=0.015)
+    guess = np.array([0.71892406, -0.49356574, 0.60706499])
+
+    def error(cfg):
+        e = se2.between(pair.true_pose, match_scans(pair.source, pair.target, guess, cfg).pose_vector())
+        return float(np.hypot(e[0], e[1])), float(abs(e[2]))
+
+    t, a = error(MatchConfig())
+    assert t < 0.05 and a < np.deg2rad(1.0)
+    t_full, a_full = error(MatchConfig(search_thinned=False))
+    assert t_full > 0.2 or a_full > np.deg2rad(5.0)

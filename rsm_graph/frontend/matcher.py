@@ -313,7 +313,12 @@ def match_scans(source, target, initial_guess=None, config: MatchConfig | None =
     keep = thin_along_scan(src, cfg.source_spacing)
     runs = [] if mode == "always" else [_refine(src, tgt, guess, cfg, prior, False, keep)]
     if not (mode == "never" or (mode == "auto" and _trusted(runs[0][0], guess, cfg))):
-        for start in _search(src, tgt, guess, cfg)[:_N_CANDIDATES]:
+        starts = list(_search(src, tgt, guess, cfg)[:_N_CANDIDATES])
+        if cfg.search_thinned and keep is not None:
+            # the same search scored on the evenly spaced source, the measure _best judges by: the two
+            # disagree where dense close-range returns (a cart, a near wall) dominate the beam count
+            starts += _search(src[keep], tgt, guess, cfg)[:_N_CANDIDATES]
+        for start in starts:
             runs.append(_refine(src, tgt, start, cfg, prior, True, keep))
     best = _best([r for r, _ in runs], cfg, keep)
     state = next(st for r, st in runs if r is best)
