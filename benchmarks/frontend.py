@@ -4,6 +4,8 @@
     .venv/bin/python benchmarks/frontend.py --quick    # a short smoke run
     .venv/bin/python benchmarks/frontend.py --only 2 --kernels l2 --pairs 61,91 --diagnose   # single pairs
     .venv/bin/python benchmarks/frontend.py --only 25 --set final_kernel=none   # check a constant everywhere
+    .venv/bin/python benchmarks/frontend.py --only 2 --kernels cauchy+gm --before search_thinned=false \
+        --json benchmarks/results/frontend.json   # the default against the old rule, same run, as JSON
 
 Sections (the issue's "must show" list): 1 seed scene, 2 ray-cast pairs with movers and large initial
 errors (per kernel and per case) and 2b a held-out set (disjoint seeds, sensor varied per pair) for the
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median, shared_data  # noqa: E402
+from common import median, shared_data, write_json  # noqa: E402
 
 from rsm_graph import se2  # noqa: E402
 from rsm_graph.frontend.config import MatchConfig  # noqa: E402
@@ -32,10 +34,14 @@ from rsm_graph.sim.scenes import scene_pair, seed_scene  # noqa: E402
 
 KERNELS = ("l2", "huber", "tukey", "cauchy", "geman_mcclure", "em")
 GRADUATED = "cauchy+gm"   # the default: cauchy, then a gated geman_mcclure final stage
+BEFORE = "before"         # the default config with the --before overrides (an old rule restored)
+_BEFORE: dict = {}
 
 
 def kernel_config(name: str, **kw) -> MatchConfig:
     """One kernel alone (no final stage), so each row measures that kernel, or the graduated option."""
+    if name == BEFORE:
+        return MatchConfig(**_BEFORE, **kw)
     if name == GRADUATED:
         return MatchConfig(kernel="cauchy", final_kernel="geman_mcclure", **kw)
     return MatchConfig(kernel=name, final_kernel="none", **kw)
@@ -160,7 +166,7 @@ def robustness_section(cases, kernels=KERNELS, title=None):
     return results
 
 
-def heldout_section(n: int):
+def heldout_section(n: int, extra=()):
     """The same protocol on pairs the matcher's constants were never chosen on: disjoint scene and case
     seeds, and a sensor drawn per pair (noise 3-30 mm, 181-721 beams, 180-360 deg, 8-30 m, 0-10 % dropout)."""
     sensors: list = []
@@ -168,7 +174,7 @@ def heldout_section(n: int):
     title = (f"\n## 2b. Held-out ray-cast pairs: {len(cases)} pairs, seeds disjoint from section 2, sensor varied "
              f"per pair; default config and the l2 baseline only")
     default = default_label()
-    res = robustness_section(cases, tuple(dict.fromkeys(("l2", default, GRADUATED))), title)
+    res = robustness_section(cases, tuple(dict.fromkeys(("l2", default, GRADUATED, *extra))), title)
     print(f"held-out: default ({default}) {100 * res[default].mean():.1f} %, {GRADUATED} "
           f"{100 * res[GRADUATED].mean():.1f} %, l2 {100 * res['l2'].mean():.1f} %")
     # short ranges in 20-40 m warehouses leave two parallel rack faces (or almost nothing) in view
@@ -176,7 +182,17 @@ def heldout_section(n: int):
     print("default by max range: " + ", ".join(
         f"{r:g} m {100 * res[default][rng_m == r].mean():.1f} % ({np.count_nonzero(~res[default][rng_m == r])}"
         f"/{np.count_nonzero(rng_m == r)} failed)" for r in np.unique(rng_m)))
-    return cases, res
+    if BEFORE in res:
+        print(f"held-out before ({_BEFORE}): {100 * res[BEFORE].mean():.1f} %, after (default): "
+              f"{100 * res[default].mean():.1f} %")
+    by_range = {f"{r:g}": _summary(res[default][rng_m == r]) for r in np.unique(rng_m)}
+    return cases, res, by_range
+
+
+def _summary(ok) -> dict:
+    """Success rate and failed pair indices of one row, for the JSON."""
+    ok = np.asarray(ok)
+    return {"success": float(ok.mean()), "pairs": int(ok.size), "failed": np.flatnonzero(~ok).tolist()}
 
 
 def indexed(cases, only=None):
@@ -424,17 +440,23 @@ def speed_section(cases):
           f"CPU (>= 1 means ours is not slower)")
 
 
-def _override_defaults(items):
-    """Rebind this module's MatchConfig and match_scans so every section uses the overridden defaults."""
+def _parse_items(items) -> dict:
+    """KEY=VALUE strings (YAML values) as a dict."""
     import yaml
 
-    from rsm_graph.config import from_dict, to_dict
-
-    base_cls, base_match = MatchConfig, match_scans
     over = {}
     for item in items:
         key, _, value = item.partition("=")
         over[key] = yaml.safe_load(value)
+    return over
+
+
+def _override_defaults(items):
+    """Rebind this module's MatchConfig and match_scans so every section uses the overridden defaults."""
+    from rsm_graph.config import from_dict, to_dict
+
+    base_cls, base_match = MatchConfig, match_scans
+    over = _parse_items(items)
     default = from_dict(base_cls, {**to_dict(base_cls()), **over}, where="--set")
     print(f"defaults overridden: {over}")
 
@@ -462,12 +484,19 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a MatchConfig default in every section (YAML value), e.g. final_kernel=none: "
                          "how a constant is checked on the held-out set and the real pairs, not only on section 2")
+    ap.add_argument("--before", action="append", default=[], metavar="KEY=VALUE",
+                    help="sections 2 and 2b: add a row 'before', the default config with these overrides (an old "
+                         "rule restored), measured in the same run")
+    ap.add_argument("--json", metavar="PATH", help="sections 2 and 2b: write every row's success and failures")
     ap.add_argument("--all-cores", action="store_true",
                     help="section 6: let Open3D use every core (default: the process is pinned to one core, the "
                          "same resources as our single-threaded matcher; Open3D ignores OMP_NUM_THREADS)")
     ns = ap.parse_args(argv)
     if ns.set:
         _override_defaults(ns.set)
+    _BEFORE.update(_parse_items(ns.before))
+    extra = (BEFORE,) if ns.before else ()
+    out: dict = {}
     n_pairs = 60 if ns.quick else 510
     cases = make_cases(n_pairs) if set(ns.only) & {"2", "6"} else []
     if "1" in ns.only:
@@ -475,15 +504,18 @@ def main(argv=None) -> int:
     if "2" in ns.only:
         kernels = (tuple(ns.kernels.split(",")) if ns.kernels else
                    ("huber", "tukey", "em") if ns.quick else KERNELS)
-        for must in (default_label(), GRADUATED):
+        for must in (default_label(), GRADUATED, *extra):
             if must not in kernels:
                 kernels += (must,)
         rows = indexed(cases, ns.pairs)
         res = robustness_section(rows, kernels)
+        out["main"] = {k: _summary(v) for k, v in res.items()}
         if ns.diagnose:
             diagnose(rows, res[default_label()])
         if ns.pairs is None:
-            held, hres = heldout_section(60 if ns.quick else 400)
+            held, hres, by_range = heldout_section(60 if ns.quick else 400, extra)
+            out["heldout"] = {k: _summary(v) for k, v in hres.items()}
+            out["heldout_default_by_max_range"] = by_range
             if ns.diagnose:
                 diagnose(held, hres[default_label()])
     if "3" in ns.only:
@@ -496,6 +528,8 @@ def main(argv=None) -> int:
         if not ns.all_cores and hasattr(os, "sched_setaffinity"):
             os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         speed_section(cases[: 40 if ns.quick else 200])
+    if ns.json and out:
+        write_json(ns.json, "frontend", {"default": default_label(), "set": ns.set, "before": _BEFORE, **out})
     return 0
 
 
