@@ -218,7 +218,17 @@ def calibrate_table(entry: dict) -> str:
                       "local minima", "window (s)", "wall (s)"], rows))
 
 
-TABLES = {"demo": demo_table, "radish": radish_table, "generalization": generalization_table, "kernels": kernels_table,
+def frontend_table(entry: dict) -> str:
+    r = entry["results"]
+    rows = [[part, label, f"{100 * row['success']:.1f} %", f"{len(row['failed'])} of {row['pairs']}"]
+            for part in ("main", "heldout") for label, row in r.get(part, {}).items()]
+    before = f" Row `before`: the default with {r['before']} restored." if r.get("before") else ""
+    return ("Success = < 5 cm and < 1° from the truth; main = section 2's ray-cast pairs, heldout = section 2b "
+            f"(disjoint seeds, sensor varied per pair).{before}\n\n"
+            + _table(["set", "config", "success", "failed"], rows))
+
+
+TABLES = {"frontend": frontend_table, "demo": demo_table, "radish": radish_table, "generalization": generalization_table, "kernels": kernels_table,
           "reading": reading_table, "calibrate": calibrate_table}
 
 
