@@ -59,7 +59,7 @@ def one_seed(seed: int, duration: float | None, workdir: Path, pool, ablation: b
     r = score_trajectory(rs, rp, gt_stamps, gt, rel)
     p = score_trajectory(ps, pp, gt_stamps, gt, rel)
     row = dict(seed=seed, scans=len(log.stamps), sim_scans_per_s=len(log.stamps) / sim_s,
-               pipeline_s=rrep["timings_s"]["total"], ate_robust=r["ate_rmse_m"], ate_l2=p["ate_rmse_m"],
+               pipeline_s=rrep.timings_s["total"], ate_robust=r["ate_rmse_m"], ate_l2=p["ate_rmse_m"],
                ratio=p["ate_rmse_m"] / r["ate_rmse_m"], rel_robust=r["rel_trans_m"], rel_l2=p["rel_trans_m"],
                precision=det.precision, recall=det.recall)
     for k, fut in parts.items():
