@@ -268,6 +268,9 @@ class PipelineConfig:
     loop_closure: LoopClosureConfig = _section(LoopClosureConfig, "loop closures")
     backend: BackendConfig = _section(BackendConfig, "optimiser and kernel")
     output: OutputConfig = _section(OutputConfig, "output files")
+    workers: int | None = dataclasses.field(default=None, metadata=dict(
+        min=1, help="processes for the work that runs side by side (loop candidates' matches; a second one also "
+                    "reads the log ahead); null: the machine's cores. The outputs do not depend on it"))
 
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> PipelineConfig:

@@ -11,6 +11,7 @@ tracks, :class:`.backend.loop_closer.LoopCloser` closes loops and solves the gra
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from typing import Iterable
 
@@ -45,21 +46,43 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
     from .io.scans import with_sensor_facts
 
     scans = with_sensor_facts(scans, config.sensor.laser_offset, config.sensor.scan_duration)
-    timings = dict(read=0.0, matching=0.0, loop_closure=0.0, optimization=0.0, poses=0.0)
+    timings = dict(read=0.0, matching=0.0, loop_closure=0.0, loop_closure_cpu=0.0, optimization=0.0, poses=0.0)
     t_start = time.perf_counter()
     tracker = Tracker(config)
     closer = loop_closer(tracker, config)
+    try:
+        return _run(scans, tracker, closer, config, progress, source, timings, t_start)
+    finally:
+        closer.close()
+
+
+def resolved_workers(workers: int | None) -> int:
+    """The worker count a config's ``workers`` stands for (None: the cores this process may use)."""
+    if workers is not None:
+        return int(workers)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on every platform
+        return max(1, os.cpu_count() or 1)
+
+
+def _run(scans, tracker, closer, config, progress, source, timings, t_start) -> RunResult:
+    if resolved_workers(config.workers) > 1:
+        from .io.prefetch import prefetch
+
+        scans = prefetch(scans)
     kept = []  # every scan, for the dynamic labels
     for scan in _timed(scans, timings):
         if config.dynamics.labels:
             kept.append(scan)
         keyframe = tracker.add_scan(scan)
         if keyframe is not None and closer.due(keyframe):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             moved = closer.search(keyframe, tracker)
             if moved is not None:
                 tracker.set_poses(moved)
             timings["loop_closure"] += time.perf_counter() - t0
+            timings["loop_closure_cpu"] += time.process_time() - c0  # this process's share
         if progress is not None:
             progress.update(1)
     if progress is not None:
@@ -93,7 +116,7 @@ def loop_closer(tracker: Tracker, config: PipelineConfig) -> LoopCloser:
     ep = config.edge_policy
     return LoopCloser(tracker.graph, config.loop_closure, config.matcher, config.backend,
                       ep.degenerate_sigma if ep.enabled else None, config.preprocess.min_points,
-                      tracker.map_keyframes)
+                      tracker.map_keyframes, workers=resolved_workers(config.workers))
 
 
 def write_outputs(result: RunResult, out_dir, notes: list | None = None, inputs=()):

@@ -20,6 +20,7 @@ from . import loop_closure
 from .consistency import chain_poses, conflicting_loops, torn_intervals
 from ..graph import PoseGraph
 from .graph import whitened_chi2
+from .loop_workers import MatchJob, MatchPool
 from .optimize import BackendConfig, BackendError, OptimizeResult, optimize
 
 
@@ -56,21 +57,27 @@ class Solution:
 class LoopCloser:
     """Loop closures into ``graph``. ``matcher`` is the sequential MatchConfig (its search window is replaced
     by the loop closure's), ``degenerate_sigma`` the edge policy's (None: degenerate loop matches are
-    rejected), ``source_keyframes`` how many keyframes the new keyframe's local map holds."""
+    rejected), ``source_keyframes`` how many keyframes the new keyframe's local map holds, ``workers`` how many
+    processes match a search's candidates side by side (:mod:`.loop_workers`; :meth:`close` ends them)."""
 
     def __init__(self, graph: PoseGraph, config: loop_closure.LoopClosureConfig, matcher, backend: BackendConfig,
-                 degenerate_sigma: float | None, min_points: int, source_keyframes: int):
+                 degenerate_sigma: float | None, min_points: int, source_keyframes: int, workers: int = 1):
         self.graph, self.cfg, self.backend = graph, config, backend
         self.degenerate_sigma, self.min_points, self.source_keyframes = degenerate_sigma, min_points, source_keyframes
         self.matcher = dataclasses.replace(matcher, search_window_xy=config.search_window_xy, search_window_theta=float(
-            np.radians(config.search_window_theta)), search_resolution=config.search_resolution)
+            np.radians(config.search_window_theta)), search_resolution=config.search_resolution,
+            search_method=config.search)
         self.stats = LoopStats()
         self.loops: list[tuple[int, int]] = []  # (old, new) keyframes of accepted loop closures
         self.last_loop_kf = -(10 ** 9)  # newest keyframe with an accepted loop closure
         self._since_opt = 0
-        self._targets = LoopTargets(config.submap_keyframes, self.matcher, min_points)
+        self._epoch = 0  # estimate the loop targets are built on; advanced by every re-optimisation
+        self.pool = MatchPool(workers)
         #: old keyframe → path length when its verification failed (skipped for ``retry_after`` metres)
         self.set_aside: dict[int, float] = {}
+
+    def close(self) -> None:
+        self.pool.close()
 
     def due(self, keyframe: int) -> bool:
         return self.cfg.enabled and keyframe % self.cfg.every == 0
@@ -98,12 +105,16 @@ class LoopCloser:
         tracking = i - self.last_loop_kf <= 2 * lc.every
         matcher = self.matcher if window <= lc.search_window_xy else \
             dataclasses.replace(self.matcher, search_window_xy=window)
-        for j in cands:
-            target = self._targets.get(j, i, kfs)
-            if target is None:
+        n = lc.submap_keyframes
+        jobs = [MatchJob((self._epoch, max(0, j - n), min(i, j + n + 1), j), None, source,
+                         se2.between(poses[j], poses[i]), matcher, "auto" if tracking else "always", self.min_points)
+                for j in cands]
+        matches = self.pool.run(jobs, lambda token: kfs.local_map(range(token[1], token[2]), token[3]))
+        for j, job, match in zip(cands, jobs, matches):
+            if match is None:  # too few points around j
                 continue
-            predicted = se2.between(poses[j], poses[i])
-            measured = self._verify(source, target, predicted, matcher, tracking, travelled[i] - travelled[j])
+            predicted = job.predicted
+            measured = self._verify(match, predicted, travelled[i] - travelled[j])
             if measured is None:
                 self.set_aside[j] = float(travelled[i])
                 continue
@@ -121,13 +132,9 @@ class LoopCloser:
             return self._reoptimize()
         return None
 
-    def _verify(self, source, target, predicted, matcher, tracking: bool, path_length: float):
-        """Match and verify one candidate: (j_T_i, covariance) when accepted, else None (counted)."""
-        from ..frontend.matcher import match_scans
-
+    def _verify(self, match, predicted, path_length: float):
+        """Verify one candidate's match: (j_T_i, covariance) when accepted, else None (counted)."""
         self.stats.tried += 1
-        match = match_scans(source, target, initial_guess=predicted, config=matcher,
-                            initial_search="auto" if tracking else "always")
         self.stats.inlier_ratios.append(float(match.inlier_ratio))
         self.stats.condition_numbers.append(float(match.condition_number))
         verdict = loop_closure.verify(match, predicted, path_length, self.cfg, self.degenerate_sigma)
@@ -146,7 +153,7 @@ class LoopCloser:
         for k, p in zip(res.keys, res.poses):
             self.graph.nodes[k] = p
         self._since_opt = 0
-        self._targets.clear()
+        self._epoch += 1  # the old places' local maps move with the keyframes
         self.stats.optimizations += 1
         self.stats.optimization_s += time.perf_counter() - t0
         return res.poses
@@ -203,27 +210,3 @@ class LoopCloser:
     def torn(self, poses) -> list:
         """Keyframe intervals the optimum ``poses`` tears apart (:func:`.consistency.torn_intervals`)."""
         return torn_intervals(self.graph, sorted(self.graph.nodes), poses, loop_closure.gate_threshold(self.cfg))
-
-
-class LoopTargets:
-    """Prepared local maps around old keyframes, by keyframe range: consecutive searches keep finding the
-    same old places, and a target only changes when an optimisation moves the keyframes (:meth:`clear`)."""
-
-    def __init__(self, keyframes: int, matcher, min_points: int):
-        self.keyframes, self.matcher, self.min_points = keyframes, matcher, min_points
-        self._cache: dict[tuple[int, int, int], object] = {}
-
-    def get(self, j: int, i: int, kfs: KeyframeView):
-        """The prepared local map around old keyframe j (in j's frame), or None if it has too few points."""
-        from ..frontend.correspondences import prepare_target
-
-        n = self.keyframes
-        key = (max(0, j - n), min(i, j + n + 1), j)
-        if key not in self._cache:
-            pts = kfs.local_map(range(key[0], key[1]), j)
-            # normals depend only on the normal_* settings, which every loop matcher shares
-            self._cache[key] = prepare_target(pts, self.matcher) if len(pts) >= self.min_points else None
-        return self._cache[key]
-
-    def clear(self) -> None:
-        self._cache.clear()

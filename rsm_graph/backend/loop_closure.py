@@ -11,6 +11,7 @@ have accumulated over the path between j and i.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -56,6 +57,10 @@ class LoopClosureConfig:
                             "wrongly"))
     search_window_theta: float = field(default=20.0, metadata=dict(
         positive=True, help="degrees: half-width of the correlative search in heading"))
+    search: Literal["coarse_to_fine", "branch_bound"] = field(default="coarse_to_fine", metadata=dict(
+        help="the loop-closure correlative search (matcher.search_method): coarse_to_fine rescans the best few "
+             "poses of a coarser grid; branch_bound finds the best pose of the finest grid itself (exact, over "
+             "grids kept per loop target, but its bounds are loose on a one-cell likelihood field: slower)"))
     retry_after: float = field(default=3.0, metadata=dict(
         min=0.0, help="metres of path before an old keyframe whose verification failed is a candidate again; "
                       "meanwhile the search moves on to the next-nearest places (after drift the nearest "

@@ -19,6 +19,9 @@ def add_arguments(parser) -> None:
                                                        "override its sensor section")
     parser.add_argument("--out", metavar="DIR", default="rsm_out", help="output folder (replaced atomically)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="processes for the work that runs side by side (default: the config's workers, "
+                             "else the machine's cores); the outputs are the same for every N")
 
 
 def sensor_from_args(config, args):
@@ -45,6 +48,12 @@ def main(args) -> int:
     # everything that can be wrong with the command is found before the first scan is matched
     check_numbers(beam_spacing_deg=args.beam_spacing_deg, range_max=args.range_max)
     config = sensor_from_args(load_config(args.config), args)
+    if args.workers is not None:
+        if args.workers < 1:
+            from ..errors import RsmError
+
+            raise RsmError(f"--workers must be >= 1, got {args.workers}")
+        config = dataclasses.replace(config, workers=args.workers)
     check_replaceable(args.out, "run", inputs=(args.log, args.config))
     s = config.sensor
     reader = read_scans(args.log, scan_topic=s.scan_topic, odom_topic=s.odom_topic, skip_bad=args.skip_bad,

@@ -100,6 +100,10 @@ class MatchConfig:
         min=0.0, max=3.1416, help="radians: half-width of the correlative search window in heading"))
     search_resolution: float = field(default=0.05, metadata=dict(
         min=0.005, help="metres: cell size of the correlative search's finest grid"))
+    search_method: Literal["coarse_to_fine", "branch_bound"] = field(default="coarse_to_fine", metadata=dict(
+        help="correlative search: coarse_to_fine = every pose of a grid 4 times coarser, then the best few "
+             "rescanned at the finest resolution; branch_bound = the best pose of the finest grid itself, found by "
+             "branch and bound over a max-pyramid of the target's field (built once per target)"))
     auto_min_inlier_ratio: float = field(default=0.5, metadata=dict(
         min=0.0, max=1.0, help="'auto' search runs when the local match's inlier ratio is below this"))
     auto_max_correction: tuple[float, float] = field(default=(0.3, 0.1), metadata=dict(

@@ -321,9 +321,15 @@ def match_scans(source, target, initial_guess=None, config: MatchConfig | None =
 
 
 def _search(src, tgt: Target, guess, cfg: MatchConfig) -> tuple:
-    from .correlative import correlative_search
+    if cfg.search_method == "branch_bound":
+        from .branch_bound import branch_bound_search, grids_for
 
-    res = correlative_search(src, tgt.points, guess, cfg.search_window_xy, cfg.search_window_theta,
-                             cfg.search_resolution, cache=True)
+        res = branch_bound_search(src, grids_for(tgt, cfg.search_resolution), guess, cfg.search_window_xy,
+                                  cfg.search_window_theta, candidates=_N_CANDIDATES, min_ratio=_REFINE_RATIO)
+    else:
+        from .correlative import correlative_search
+
+        res = correlative_search(src, tgt.points, guess, cfg.search_window_xy, cfg.search_window_theta,
+                                 cfg.search_resolution, cache=True)
     # a start scoring far below the winner's is not worth a robust refinement
     return tuple(c for c, s in zip(res.candidates, res.candidate_scores) if s >= _REFINE_RATIO * res.score)
