@@ -5,7 +5,7 @@ grids kept per loop target, in the same run, on the three Freiburg bags; and 1 a
     .venv/bin/python benchmarks/loop_search.py --quick    # mit-csail only, one repeat
     .venv/bin/python benchmarks/loop_search.py --json benchmarks/results/loop_search.json
 
-For each bag and search, the whole pipeline runs (configs/LOG.yaml, one worker) ``--repeats`` times; the
+First the workers part (below), then for each bag and search the whole pipeline runs (configs/LOG.yaml, one worker) ``--repeats`` times; the
 table shows the medians of the loop-closure stage's wall and CPU time (this process), the whole run's CPU
 time, the searches' count, and the relation error of Kümmerle et al. 2009 (accuracy must not suffer).
 The workers part runs the pipeline with branch and bound and 1 then 2 workers on one bag: median wall and
@@ -54,7 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--logs", default="aces,fr079,mit-csail")
     ap.add_argument("--repeats", type=int, default=3, help="runs per bag and search (medians are shown)")
     ap.add_argument("--workers-log", default="mit-csail", help="the bag of the 1-vs-2-workers comparison")
-    ap.add_argument("--json", metavar="PATH", help="also write the rows to PATH")
+    ap.add_argument("--searches", default=",".join(SEARCHES), help=f"comma list of: {', '.join(SEARCHES)}")
+    ap.add_argument("--json", metavar="PATH", help="also write the rows to PATH (rewritten after every row)")
     args = ap.parse_args(argv)
     from rsm_graph.io.relations import read_relations
     from rsm_graph.metrics import relation_error
@@ -70,34 +71,11 @@ def main(argv=None) -> int:
         lc = dataclasses.replace(cfg.loop_closure, search=changes.pop("search", cfg.loop_closure.search))
         return dataclasses.replace(cfg, loop_closure=lc, **changes)
 
-    print(f"{'log':10s} {'search':15s} {'loop wall s':>11s} {'loop cpu s':>10s} {'run cpu s':>9s} {'tried':>5s} "
-          f"{'loops':>5s} {'trans m':>8s} {'rot deg':>7s}")
-    rows, ratios = [], {}
-    for name in logs:
-        log = data / name / f"{name}.orig.bag"
-        rel = read_relations(data / name / f"{name}.relations")
-        per = {}
-        for search in SEARCHES:
-            runs = [run_once(log, config(name, search=search, workers=1)) for _ in range(repeats)]
-            res = runs[0][0]
-            e = relation_error(res.stamps, res.poses, rel)
-            t = [r.report.timings_s for r, _, _ in runs]
-            row = dict(log=name, search=search, repeats=repeats,
-                       loop_wall_s=median([x["loop_closure"] for x in t]),
-                       loop_cpu_s=median([x["loop_closure_cpu"] for x in t]),
-                       run_wall_s=median([w for _, w, _ in runs]), run_cpu_s=median([c for _, _, c in runs]),
-                       tried=res.report.loop_closures.tried, loops=res.report.loop_closures.kept,
-                       trans_mean_m=e.trans_mean, rot_mean_deg=e.rot_mean_deg, duration_s=res.report.duration_s)
-            rows.append(row)
-            per[search] = row
-            print(f"{name:10s} {search:15s} {row['loop_wall_s']:11.2f} {row['loop_cpu_s']:10.2f} "
-                  f"{row['run_cpu_s']:9.1f} {row['tried']:5d} {row['loops']:5d} {e.trans_mean:8.4f} "
-                  f"{e.rot_mean_deg:7.3f}", flush=True)
-        old, new = per["coarse_to_fine"], per["branch_bound"]
-        ratios[name] = dict(loop_cpu=new["loop_cpu_s"] / old["loop_cpu_s"],
-                            loop_wall=new["loop_wall_s"] / old["loop_wall_s"])
-        print(f"{name:10s} branch_bound / coarse_to_fine: loop CPU {ratios[name]['loop_cpu']:.2f}x, "
-              f"loop wall {ratios[name]['loop_wall']:.2f}x", flush=True)
+    rows, ratios, workers = [], {}, {}
+
+    def save():
+        if args.json:
+            write_json(args.json, "loop_search", {"rows": rows, "ratios": ratios, "workers": workers})
 
     name = args.workers_log
     log = data / name / f"{name}.orig.bag"
@@ -114,10 +92,41 @@ def main(argv=None) -> int:
     speedup = by_workers[1]["wall_s"] / by_workers[2]["wall_s"]
     print(f"{name:10s} 2 workers: {speedup:.2f}x faster wall than 1 (bar 1.6x: {'met' if speedup >= 1.6 else 'NOT met'}); "
           f"outputs identical: {same}")
-    workers = dict(log=name, speedup_wall=speedup, identical=same,
+    workers.update(log=name, speedup_wall=speedup, identical=same,
                    runs=[{k: v for k, v in b.items() if k != "result"} for b in by_workers.values()])
-    if args.json:
-        write_json(args.json, "loop_search", {"rows": rows, "ratios": ratios, "workers": workers})
+    save()
+
+    print(f"{'log':10s} {'search':15s} {'loop wall s':>11s} {'loop cpu s':>10s} {'run cpu s':>9s} {'tried':>5s} "
+          f"{'loops':>5s} {'trans m':>8s} {'rot deg':>7s}")
+    for name in logs:
+        log = data / name / f"{name}.orig.bag"
+        rel = read_relations(data / name / f"{name}.relations")
+        per = {}
+        for search in args.searches.split(","):
+            runs = [run_once(log, config(name, search=search, workers=1)) for _ in range(repeats)]
+            res = runs[0][0]
+            e = relation_error(res.stamps, res.poses, rel)
+            t = [r.report.timings_s for r, _, _ in runs]
+            row = dict(log=name, search=search, repeats=repeats,
+                       loop_wall_s=median([x["loop_closure"] for x in t]),
+                       loop_cpu_s=median([x["loop_closure_cpu"] for x in t]),
+                       run_wall_s=median([w for _, w, _ in runs]), run_cpu_s=median([c for _, _, c in runs]),
+                       tried=res.report.loop_closures.tried, loops=res.report.loop_closures.kept,
+                       trans_mean_m=e.trans_mean, rot_mean_deg=e.rot_mean_deg, duration_s=res.report.duration_s)
+            rows.append(row)
+            per[search] = row
+            save()
+            print(f"{name:10s} {search:15s} {row['loop_wall_s']:11.2f} {row['loop_cpu_s']:10.2f} "
+                  f"{row['run_cpu_s']:9.1f} {row['tried']:5d} {row['loops']:5d} {e.trans_mean:8.4f} "
+                  f"{e.rot_mean_deg:7.3f}", flush=True)
+        if len(per) < 2:
+            continue
+        old, new = per["coarse_to_fine"], per["branch_bound"]
+        ratios[name] = dict(loop_cpu=new["loop_cpu_s"] / old["loop_cpu_s"],
+                            loop_wall=new["loop_wall_s"] / old["loop_wall_s"])
+        print(f"{name:10s} branch_bound / coarse_to_fine: loop CPU {ratios[name]['loop_cpu']:.2f}x, "
+              f"loop wall {ratios[name]['loop_wall']:.2f}x", flush=True)
+        save()
     return 0
 
 
