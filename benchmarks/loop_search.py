@@ -5,7 +5,8 @@ grids kept per loop target, in the same run, on the three Freiburg bags; and 1 a
     .venv/bin/python benchmarks/loop_search.py --quick    # mit-csail only, one repeat
     .venv/bin/python benchmarks/loop_search.py --json benchmarks/results/loop_search.json
 
-First the workers part (below), then for each bag and search the whole pipeline runs (configs/LOG.yaml, one worker) ``--repeats`` times; the
+First both searches on simulated scan pairs (CPU per search), then the workers part (below), then for
+each bag and search the whole pipeline runs (configs/LOG.yaml, one worker) ``--repeats`` times; the
 table shows the medians of the loop-closure stage's wall and CPU time (this process), the whole run's CPU
 time, the searches' count, and the relation error of Kümmerle et al. 2009 (accuracy must not suffer).
 The workers part runs the pipeline with branch and bound and 1 then 2 workers on one bag: median wall and
@@ -48,35 +49,46 @@ def same_output(a, b) -> bool:
                 and a.loop_closures == b.loop_closures and np.array_equal(a.stamps, b.stamps))
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="mit-csail only, one repeat")
-    ap.add_argument("--logs", default="aces,fr079,mit-csail")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per bag and search (medians are shown)")
-    ap.add_argument("--workers-log", default="mit-csail", help="the bag of the 1-vs-2-workers comparison")
-    ap.add_argument("--searches", default=",".join(SEARCHES), help=f"comma list of: {', '.join(SEARCHES)}")
-    ap.add_argument("--json", metavar="PATH", help="also write the rows to PATH (rewritten after every row)")
-    args = ap.parse_args(argv)
-    from rsm_graph.io.relations import read_relations
-    from rsm_graph.metrics import relation_error
-    from rsm_graph.pipeline import load_config
+def scenes_part(repeats: int) -> list[dict]:
+    """Both searches on simulated scan pairs (room, warehouse, corridor) from a guess 1 m and 8° off: median
+    CPU per search (branch and bound without building its grids, which a target searched again reuses,
+    and the grids' own build) and each one's distance to the true position."""
+    from rsm_graph import se2
+    from rsm_graph.frontend.branch_bound import SearchGrids, branch_bound_search
+    from rsm_graph.frontend.correlative import correlative_search
+    from rsm_graph.sim.scenes import scene_pair
 
-    data = shared_data() / "radish"
-    logs = ["mit-csail"] if args.quick else args.logs.split(",")
-    repeats = 1 if args.quick else max(1, args.repeats)
+    out = []
+    print(f"{'scene':10s} {'window m':>8s} {'c2f ms':>7s} {'b&b ms':>7s} {'grids ms':>8s} {'c2f err m':>9s} "
+          f"{'b&b err m':>9s}")
+    for kind in ("room", "warehouse", "corridor"):
+        pair = scene_pair(kind, 1, 0.0)
+        centre = se2.compose(pair.true_pose, [0.6, -0.8, np.deg2rad(8)])
+        for window in (1.5, 4.0):
+            old, new, grid = [], [], []
+            for _ in range(repeats):
+                c0 = time.process_time()
+                r_old = correlative_search(pair.source, pair.target, centre, window, np.radians(20), 0.05)
+                c1 = time.process_time()
+                g = SearchGrids(pair.target, 0.05)
+                c2 = time.process_time()
+                r_new = branch_bound_search(pair.source, g, centre, window, np.radians(20))
+                c3 = time.process_time()
+                old.append(c1 - c0)
+                grid.append(c2 - c1)
+                new.append(c3 - c2)
+            err = [float(np.hypot(*(r.pose[:2] - pair.true_pose[:2]))) for r in (r_old, r_new)]
+            row = dict(scene=kind, window_m=window, coarse_to_fine_ms=1e3 * median(old),
+                       branch_bound_ms=1e3 * median(new), grids_ms=1e3 * median(grid),
+                       coarse_to_fine_err_m=err[0], branch_bound_err_m=err[1])
+            out.append(row)
+            print(f"{kind:10s} {window:8.1f} {row['coarse_to_fine_ms']:7.1f} {row['branch_bound_ms']:7.1f} "
+                  f"{row['grids_ms']:8.1f} {err[0]:9.3f} {err[1]:9.3f}", flush=True)
+    return out
 
-    def config(name, **changes):
-        per_log = REPO / "configs" / f"{name}.yaml"
-        cfg = load_config(per_log if per_log.exists() else REPO / "configs" / "default.yaml")
-        lc = dataclasses.replace(cfg.loop_closure, search=changes.pop("search", cfg.loop_closure.search))
-        return dataclasses.replace(cfg, loop_closure=lc, **changes)
 
-    rows, ratios, workers = [], {}, {}
-
-    def save():
-        if args.json:
-            write_json(args.json, "loop_search", {"rows": rows, "ratios": ratios, "workers": workers})
-
+def workers_part(args, data, repeats, config, workers: dict) -> None:
+    """1 against 2 workers on one bag: median wall and CPU, and whether the outputs are identical."""
     name = args.workers_log
     log = data / name / f"{name}.orig.bag"
     by_workers = {}
@@ -94,8 +106,47 @@ def main(argv=None) -> int:
           f"outputs identical: {same}")
     workers.update(log=name, speedup_wall=speedup, identical=same,
                    runs=[{k: v for k, v in b.items() if k != "result"} for b in by_workers.values()])
-    save()
 
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="mit-csail only, one repeat")
+    ap.add_argument("--logs", default="aces,fr079,mit-csail")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per bag and search (medians are shown)")
+    ap.add_argument("--workers-log", default="mit-csail", help="the bag of the 1-vs-2-workers comparison")
+    ap.add_argument("--parts", default="scenes,workers,bags", help="comma list of: scenes, workers, bags")
+    ap.add_argument("--searches", default=",".join(SEARCHES), help=f"comma list of: {', '.join(SEARCHES)}")
+    ap.add_argument("--json", metavar="PATH", help="also write the rows to PATH (rewritten after every row)")
+    args = ap.parse_args(argv)
+    from rsm_graph.io.relations import read_relations
+    from rsm_graph.metrics import relation_error
+    from rsm_graph.pipeline import load_config
+
+    data = shared_data() / "radish"
+    logs = ["mit-csail"] if args.quick else args.logs.split(",")
+    repeats = 1 if args.quick else max(1, args.repeats)
+
+    def config(name, **changes):
+        per_log = REPO / "configs" / f"{name}.yaml"
+        cfg = load_config(per_log if per_log.exists() else REPO / "configs" / "default.yaml")
+        lc = dataclasses.replace(cfg.loop_closure, search=changes.pop("search", cfg.loop_closure.search))
+        return dataclasses.replace(cfg, loop_closure=lc, **changes)
+
+    rows, ratios, workers, scenes = [], {}, {}, []
+    parts = args.parts.split(",")
+
+    def save():
+        if args.json:
+            write_json(args.json, "loop_search", {"scenes": scenes, "rows": rows, "ratios": ratios, "workers": workers})
+
+    if "scenes" in parts:
+        scenes.extend(scenes_part(max(3, repeats)))
+        save()
+    if "workers" in parts:
+        workers_part(args, data, repeats, config, workers)
+        save()
+    if "bags" not in parts:
+        return 0
     print(f"{'log':10s} {'search':15s} {'loop wall s':>11s} {'loop cpu s':>10s} {'run cpu s':>9s} {'tried':>5s} "
           f"{'loops':>5s} {'trans m':>8s} {'rot deg':>7s}")
     for name in logs:

@@ -218,8 +218,38 @@ def calibrate_table(entry: dict) -> str:
                       "local minima", "window (s)", "wall (s)"], rows))
 
 
+def loop_search_table(entry: dict) -> str:
+    r = entry["results"]
+    parts = []
+    if r.get("scenes"):
+        rows = [[x["scene"], f"{x['window_m']:.1f}", f"{x['coarse_to_fine_ms']:.1f}", f"{x['branch_bound_ms']:.1f}",
+                 f"{x['grids_ms']:.1f}", f"{x['coarse_to_fine_err_m']:.3f}", f"{x['branch_bound_err_m']:.3f}"]
+                for x in r["scenes"]]
+        parts.append("One search on a simulated scan pair from a guess 1 m and 8° off (±20° in heading), median CPU "
+                     "per search; branch and bound without building its grids (a target searched again reuses "
+                     "them), whose own build is shown apart.\n\n"
+                     + _table(["scene", "window ±m", "coarse_to_fine ms", "branch_bound ms", "grids ms",
+                               "coarse_to_fine error m", "branch_bound error m"], rows))
+    if r.get("rows"):
+        rows = [[x["log"], x["search"], f"{x['loop_wall_s']:.1f}", f"{x['loop_cpu_s']:.1f}", f"{x['run_cpu_s']:.1f}",
+                 str(x["tried"]), str(x["loops"]), f"{x['trans_mean_m']:.4f}", f"{x['rot_mean_deg']:.3f}"]
+                for x in r["rows"]]
+        parts.append("The whole pipeline on the bag, one worker; medians of the repeats. CPU is this process's.\n\n"
+                     + _table(["log", "search", "loop-closure wall s", "loop-closure CPU s", "run CPU s", "tried",
+                               "loops", "trans m", "rot deg"], rows))
+    w = r.get("workers")
+    if w:
+        rows = [[w["log"], str(x["workers"]), f"{x['wall_s']:.1f}", f"{x['cpu_s']:.1f}", f"{x['loop_wall_s']:.1f}"]
+                for x in w["runs"]]
+        parts.append(f"Workers on {w['log']}: 2 workers {w['speedup_wall']:.2f}× the speed of 1 in wall time (bar "
+                     f"1.6×); outputs identical: {'yes' if w['identical'] else 'NO'}. CPU includes the helpers'; "
+                     "the machine was shared, so wall times include waiting for a core.\n\n"
+                     + _table(["log", "workers", "wall s", "CPU s", "loop-closure wall s"], rows))
+    return "\n\n".join(parts)
+
+
 TABLES = {"demo": demo_table, "radish": radish_table, "generalization": generalization_table, "kernels": kernels_table,
-          "reading": reading_table, "calibrate": calibrate_table}
+          "reading": reading_table, "calibrate": calibrate_table, "loop_search": loop_search_table}
 
 
 def section(name: str, entry: dict) -> str:
