@@ -14,8 +14,9 @@ DESCRIPTION = (
     "groups of wrong loop closures consistent with each other and the odometry (--outlier-mode aliasing). Methods: none (L2), huber, cauchy, tukey, "
     "geman_mcclure, welsch, dcs (constants in whitened units, optional NAME:CONSTANT), gnc-tls, gnc-gm, "
     "gnc-tls-auto / gnc-gm-auto (inlier threshold from the graph's own residuals), and "
-    "screened[-KERNEL] (support pre-screen, robust stage, gated least squares) and verified (ours: folded "
-    "odometry chains, χ² gates from the stated noise model, group-wise χ² check).")
+    "screened[-KERNEL] (support pre-screen, robust stage, gated least squares) and verified (ours: the "
+    "screened method on the folded odometry chains, confirmed by χ² gates from the stated noise model or "
+    "competing with a Cauchy stage + gated least squares, the most self-consistent set kept).")
 
 
 def add_arguments(parser) -> None:
