@@ -71,7 +71,7 @@ def _summary_lines(report, scores: dict, detection, persistence_only, out: Path)
                   f"(persistence filter alone: precision {persistence_only.precision:.2f}, "
                   f"recall {persistence_only.recall:.2f})"]
     lines += ["", f"outputs in {out}/ (trajectory.tum, keyframes.tum, graph.g2o, map.pgm/.yaml, trajectory.png, "
-                  f"report.json, demo.json)"]
+                  f"report.json, report.html, demo.json)"]
     return lines
 
 
