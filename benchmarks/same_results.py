@@ -103,7 +103,7 @@ def compare_report(a: Path, b: Path, tol: float) -> list[str]:
     """Keys of report.json whose values differ (timings and the log's path aside): informative, not part
     of the verdict (the report's layout may change in a refactoring, its numbers should not)."""
     def load(p):
-        return {k: v for k, v in _flatten(json.loads(p.read_text())) if not k.startswith("timings_s") and k != "log"}
+        return {k: v for k, v in _flatten(json.loads(p.read_text())) if not k.startswith(("timings_s", "cpu_s")) and k != "log"}
 
     fa, fb = load(a), load(b)
     out = []

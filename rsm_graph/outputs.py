@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
 
 from .atomic import atomic_directory, write_json
+from .stopwatch import now
 
 
 def graph_for_g2o(result):
@@ -31,7 +31,7 @@ def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
     from .io.tum import write_tum
 
     out_dir = Path(out_dir)
-    t0 = time.perf_counter()
+    t0 = now()
     warnings, missing = [], []
     with atomic_directory(out_dir, command="run", inputs=inputs) as tmp:
         write_tum(tmp / "trajectory.tum", result.stamps, result.poses)
@@ -44,8 +44,9 @@ def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
             write_bytes(tmp / "labels.npz", labels_bytes(result.stamps, result.labels))
         _write_optional(result, tmp, warnings, missing)
         report = result.report
-        report = dataclasses.replace(report, timings_s=dict(report.timings_s,
-                                                            outputs=round(time.perf_counter() - t0, 4)),
+        wall, cpu = now()
+        report = dataclasses.replace(report, timings_s=dict(report.timings_s, outputs=round(wall - t0[0], 4)),
+                                     cpu_s=dict(report.cpu_s, outputs=round(cpu - t0[1], 4)),
                                      warnings=tuple(report.warnings) + tuple(warnings),
                                      missing_outputs=tuple(missing))
         write_json(tmp / "report.json", report.to_dict())

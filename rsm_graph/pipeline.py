@@ -11,7 +11,6 @@ tracks, :class:`.backend.loop_closer.LoopCloser` closes loops and solves the gra
 from __future__ import annotations
 
 import dataclasses
-import time
 from typing import Iterable
 
 import numpy as np
@@ -20,6 +19,7 @@ from .backend.loop_closer import LoopCloser
 from .config import PipelineConfig, load_config  # noqa: F401  (load_config: part of the public API)
 from .errors import RsmError
 from .result import RunResult, build_report
+from .stopwatch import Stopwatch, now
 from .tracking.dynamics import counts, label_scans
 from .tracking.tracker import Tracker
 
@@ -45,8 +45,8 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
     from .io.scans import with_sensor_facts
 
     scans = with_sensor_facts(scans, config.sensor.laser_offset, config.sensor.scan_duration)
-    timings = dict(read=0.0, matching=0.0, loop_closure=0.0, optimization=0.0, poses=0.0)
-    t_start = time.perf_counter()
+    timings = Stopwatch()
+    t_start = now()
     tracker = Tracker(config)
     closer = loop_closer(tracker, config)
     kept = []  # every scan, for the dynamic labels
@@ -55,30 +55,30 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
             kept.append(scan)
         keyframe = tracker.add_scan(scan)
         if keyframe is not None and closer.due(keyframe):
-            t0 = time.perf_counter()
+            t0 = now()
             moved = closer.search(keyframe, tracker)
             if moved is not None:
                 tracker.set_poses(moved)
-            timings["loop_closure"] += time.perf_counter() - t0
+            timings.add("loop_closure", t0)
         if progress is not None:
             progress.update(1)
     if progress is not None:
         progress.close()
     if len(tracker.keyframes) < 2:
         raise RsmError(f"{source or 'log'}: too short to match: {_too_short(tracker, config)}")
-    t0 = time.perf_counter()
+    t0 = now()
     solution = closer.solve(tracker.travelled)
-    timings["optimization"] += time.perf_counter() - t0
-    t0 = time.perf_counter()
+    timings.add("optimization", t0)
+    t0 = now()
     poses = tracker.scan_poses(solution.poses)
-    timings["poses"] = time.perf_counter() - t0
+    timings.add("poses", t0)
     labels = None
     if config.dynamics.labels:
-        t0 = time.perf_counter()
+        t0 = now()
         d = config.dynamics
         labels = tuple(label_scans(kept, poses, config.matcher.persistence, d.window, d.stride))
-        timings["labels"] = time.perf_counter() - t0
-    timings["total"] = time.perf_counter() - t_start
+        timings.add("labels", t0)
+    timings.add("total", t_start)
     report = build_report(tracker, closer, solution, config, source, timings)
     if labels is not None:
         report = dataclasses.replace(report, dynamic_labels=counts(kept, labels))
@@ -118,14 +118,14 @@ def _too_short(tracker: Tracker, config: PipelineConfig) -> str:
             + " since the last; keyframes.* in the config)")
 
 
-def _timed(scans: Iterable, timings: dict):
-    """The scans, with the time spent reading them added to ``timings["read"]``."""
+def _timed(scans: Iterable, timings: Stopwatch):
+    """The scans, with the time spent reading them added to stage ``read``."""
     it = iter(scans)
     while True:
-        t0 = time.perf_counter()
+        t0 = now()
         try:
             scan = next(it)
         except StopIteration:
             return
-        timings["read"] += time.perf_counter() - t0
+        timings.add("read", t0)
         yield scan

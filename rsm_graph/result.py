@@ -106,7 +106,8 @@ class RunReport:
     torn_intervals: tuple  # of TornReport
     unsupported_jumps: tuple  # of JumpReport
     motion_prior: dict  # tracking.decision.Choice.reason → how many scans were decided so
-    timings_s: dict  # stage → seconds
+    timings_s: dict  # stage → wall-clock seconds
+    cpu_s: dict  # stage → CPU seconds of this process (the same stages)
     config: dict  # the run's config as plain data
     skipped_malformed: int = 0  # records the reader skipped under --skip-bad
     skipped_examples: tuple = ()  # a few of them, "file:line: why"
@@ -148,8 +149,7 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict) 
     res = solution.result
     torn = closer.torn(solution.poses)
     jumps = _unsupported_jumps(g, solution.poses, config)
-    seconds = dict(timings, read=timings["read"] + st.read_s, matching=timings["matching"] + st.matching_s,
-                   optimization=timings["optimization"] + ls.optimization_s)
+    wall, cpu = _stage_seconds(timings, st.clock, ls.clock)
     return RunReport(
         log=source, scans=len(stamps), keyframes=len(kfs),
         duration_s=float(stamps[-1] - stamps[0]) if stamps else 0.0,
@@ -171,8 +171,23 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict) 
         unsupported_jumps=tuple(JumpReport((u.i, u.j), kfs[u.j].stamp, u.odometry_chi2, u.match_chi2,
                                            round(u.translation_m, 4), round(u.rotation_deg, 3)) for u in jumps),
         motion_prior=dict(sorted(st.prior_choices.items())),
-        timings_s={k: round(v, 4) for k, v in seconds.items()},
+        timings_s=wall, cpu_s=cpu,
         config=to_dict(config))
+
+
+def _stage_seconds(run, tracking, loops) -> tuple[dict, dict]:
+    """(wall, CPU) seconds per stage from the pipeline's, the tracker's and the loop closer's stopwatches.
+    The re-optimisations happen inside the loop-closure searches: they count as optimisation only."""
+    out = []
+    for clock in ("wall", "cpu"):
+        r, t, lo = (getattr(s, clock) for s in (run, tracking, loops))
+        reopt = lo.get("optimization", 0.0)
+        d = dict(read=r.get("read", 0.0) + t.get("read", 0.0), matching=t.get("matching", 0.0),
+                 loop_closure=r.get("loop_closure", 0.0) - reopt,
+                 optimization=r.get("optimization", 0.0) + reopt, poses=r.get("poses", 0.0))
+        d.update({k: r[k] for k in ("labels", "total") if k in r})
+        out.append({k: round(v, 4) for k, v in d.items()})
+    return out[0], out[1]
 
 
 def _unsupported_jumps(graph, poses, config):

@@ -64,6 +64,8 @@ def test_run_writes_every_output_with_one_pose_per_scan(short_log, tmp_path):
     assert report["scans"] == 150
     assert report["keyframes"] >= 2
     assert set(report["timings_s"]) >= {"read", "matching", "loop_closure", "optimization", "outputs", "total"}
+    assert set(report["cpu_s"]) == set(report["timings_s"])  # CPU seconds of the same stages
+    assert 0 < report["cpu_s"]["matching"] <= report["cpu_s"]["total"]
     assert report["config"]["backend"]["kernel"] == "geman_mcclure"
     assert report["torn_intervals"] == []  # a short slice: no loop closure can pull the chain apart
     import gtsam

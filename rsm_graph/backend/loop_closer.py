@@ -9,7 +9,6 @@ back end does not depend on how the tracker stores them.
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -19,7 +18,9 @@ from .. import se2
 from . import loop_closure
 from .consistency import chain_poses, conflicting_loops, torn_intervals
 from ..graph import PoseGraph
+from ..stopwatch import Stopwatch, now
 from .graph import whitened_chi2
+from .incremental import IncrementalSolver
 from .optimize import BackendConfig, BackendError, OptimizeResult, optimize
 
 
@@ -38,7 +39,7 @@ class LoopStats:
     optimizations: int = 0  # intermediate re-optimisations
     inlier_ratios: list = field(default_factory=list)
     condition_numbers: list = field(default_factory=list)
-    optimization_s: float = 0.0
+    clock: Stopwatch = field(default_factory=Stopwatch)  # stage optimization: the re-optimisations
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,7 @@ class LoopCloser:
         self._targets = LoopTargets(config.submap_keyframes, self.matcher, min_points)
         #: old keyframe → path length when its verification failed (skipped for ``retry_after`` metres)
         self.set_aside: dict[int, float] = {}
+        self._incremental = IncrementalSolver(backend) if config.reoptimizer == "isam2" else None
 
     def due(self, keyframe: int) -> bool:
         return self.cfg.enabled and keyframe % self.cfg.every == 0
@@ -138,18 +140,26 @@ class LoopCloser:
         return match.pose, verdict.covariance
 
     def _reoptimize(self) -> np.ndarray | None:
-        t0 = time.perf_counter()
+        t0 = now()
         try:
-            res = optimize(self.graph, dataclasses.replace(self.backend, optimizer="lm"))
+            keys, poses = self._solve_now()
         except BackendError:
+            self._incremental = None  # its state is undefined after a failure: batch solves from here on
             return None  # keep the front-end estimate; the final optimisation reports the problem
-        for k, p in zip(res.keys, res.poses):
+        for k, p in zip(keys, poses):
             self.graph.nodes[k] = p
         self._since_opt = 0
         self._targets.clear()
         self.stats.optimizations += 1
-        self.stats.optimization_s += time.perf_counter() - t0
-        return res.poses
+        self.stats.clock.add("optimization", t0)
+        return poses
+
+    def _solve_now(self):
+        """(keys, poses) of the whole graph now: incrementally (iSAM2) or by a batch LM solve."""
+        if self._incremental is not None:
+            return self._incremental.update(self.graph)
+        res = optimize(self.graph, dataclasses.replace(self.backend, optimizer="lm"))
+        return res.keys, res.poses
 
     # -- after the last scan ------------------------------------------------------------------------
     def solve(self, travelled) -> Solution:

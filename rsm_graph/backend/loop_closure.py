@@ -11,6 +11,7 @@ have accumulated over the path between j and i.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -72,6 +73,10 @@ class LoopClosureConfig:
                             "reoptimize_deg) triggers an immediate re-optimisation, so that later candidates are "
                             "searched around the corrected estimate"))
     reoptimize_deg: float = field(default=2.0, metadata=dict(positive=True, help="degrees (see reoptimize_xy)"))
+    reoptimizer: Literal["isam2", "lm"] = field(default="isam2", metadata=dict(
+        help="the re-optimisations while the scans come in: isam2 adds only what is new since the last one "
+             "(cost linear in the log's length); lm solves the whole graph in batch each time (quadratic). "
+             "The final optimisation is always the batch backend.optimizer"))
 
     def __post_init__(self):
         if self.gate_probability not in GATE_PROBABILITIES:

@@ -8,7 +8,6 @@ A non-keyframe scan keeps its match to the keyframe (:mod:`.trajectory`).
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +15,7 @@ import numpy as np
 from .. import se2
 from ..backend import edge_policy, odometry
 from ..graph import PoseGraph
+from ..stopwatch import Stopwatch, now
 from .decision import Candidate, choose
 from .dynamics import OnlinePrior
 from .keyframes import is_keyframe
@@ -42,8 +42,7 @@ class TrackingStats:
     condition_numbers: list = field(default_factory=list)
     skipped_scans: int = 0  # too few points to match
     prior_choices: dict = field(default_factory=dict)  # tracking.decision.Choice.reason → count
-    read_s: float = 0.0
-    matching_s: float = 0.0
+    clock: Stopwatch = field(default_factory=Stopwatch)  # stages read (preprocessing) and matching
 
 
 class Tracker:
@@ -70,11 +69,11 @@ class Tracker:
 
     def add_scan(self, scan) -> int | None:
         """Track one scan; returns the index of the keyframe it became, else None."""
-        t0 = time.perf_counter()
+        t0 = now()
         odom = scan.laser_odom()
         pts = self._points(scan, odom)
         n = len(self.scans)
-        self.stats.read_s += time.perf_counter() - t0
+        self.stats.clock.add("read", t0)
         usable = len(pts) >= self.cfg.preprocess.min_points
         if not usable:
             self.stats.skipped_scans += 1
@@ -85,7 +84,7 @@ class Tracker:
                 self.motion.remember(scan.stamp, 0, np.zeros(3))
                 return 0
             return None
-        t0 = time.perf_counter()
+        t0 = now()
         last = self.keyframes[-1]
         rel_odom = None if odom is None or last.odom is None else se2.between(last.odom, odom)
         guesses = self.motion.guesses(scan.stamp, odom, rel_odom, self.poses)
@@ -109,7 +108,7 @@ class Tracker:
         if usable:
             self.persistence.remember(pts, se2.compose(self.poses[-1], rel if rel is not None else guesses[0]))
         self.motion.remember(scan.stamp, len(self.keyframes) - 1, rel)
-        self.stats.matching_s += time.perf_counter() - t0
+        self.stats.clock.add("matching", t0)
         if want_kf and usable:
             self.scans.add(scan.stamp, odom, len(self.keyframes), np.zeros(3))
             self._new_keyframe(n, scan, pts, odom, match, decision, rel_odom, rel)
