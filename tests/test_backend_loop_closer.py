@@ -45,7 +45,8 @@ def _square(n_side: int = 5, step: float = 1.0):
     return truth, g, est, travelled
 
 
-def test_a_correcting_loop_closure_reoptimises_the_graph_and_moves_the_keyframes(monkeypatch):
+@pytest.mark.parametrize("reoptimizer", ["isam2", "lm"])
+def test_a_correcting_loop_closure_reoptimises_the_graph_and_moves_the_keyframes(monkeypatch, reoptimizer):
     import rsm_graph.backend.loop_closure as loop_closure
     import rsm_graph.frontend.matcher as matcher
 
@@ -60,7 +61,7 @@ def test_a_correcting_loop_closure_reoptimises_the_graph_and_moves_the_keyframes
         pose=z, covariance=LOOP, inlier_ratio=0.95, condition_number=10.0, converged=True, degenerate=False))
     points = np.random.default_rng(0).uniform(-5, 5, size=(200, 2))
     kfs = SimpleNamespace(poses=list(est), travelled=travelled, local_map=lambda indices, frame: points)
-    closer = _closer(g, min_travel=5.0)
+    closer = _closer(g, min_travel=5.0, reoptimizer=reoptimizer)
     moved = closer.search(last, kfs)
 
     assert closer.stats.tried == 1 and closer.stats.accepted == 1 and closer.loops == [(0, last)]
