@@ -1,5 +1,6 @@
-"""The incremental (iSAM2) re-optimisation: it reaches the batch optimum of the same graph, whether the
-graph arrives at once or in pieces, and it closes a loop after long drift (graduated kernel on new edges)."""
+"""The incremental (iSAM2) re-optimisation: it reaches the batch optimum of the same problem (the kernel on
+loop closures only, sequential edges Gaussian), whether the graph arrives at once or in pieces, and it closes
+a loop after long drift (graduated kernel on new edges)."""
 from __future__ import annotations
 
 import numpy as np
@@ -76,8 +77,8 @@ def _same_optimum(g, cfg, poses, batch, truth):
 def test_incremental_reaches_the_batch_optimum_of_the_whole_graph(graduated):
     truth, est, meas, loops = _laps()
     g = _graph(est, meas, loops, truth, len(truth) - 1)
-    cfg = BackendConfig(graduated=graduated)
-    keys, poses = IncrementalSolver(cfg).update(g)
+    keys, poses = IncrementalSolver(BackendConfig(graduated=graduated)).update(g)
+    cfg = BackendConfig(graduated=graduated, robust_edges=("loop",))  # the problem it solves
     batch = optimize(g, cfg)
     assert keys == batch.keys
     _same_optimum(g, cfg, poses, batch, truth)
@@ -90,6 +91,7 @@ def test_incremental_in_pieces_matches_one_batch_solve_and_adds_only_what_is_new
     n = len(truth) - 1
     drift_before = _errors(est, truth).max()
     assert drift_before > 1.0
+    cfg = BackendConfig(robust_edges=("loop",))
     solver, g = IncrementalSolver(BackendConfig()), None
     for upto in (30, 31, 36, 42, n):   # the second lap's loops arrive while the graph grows
         g = _graph(est, meas, loops, truth, upto, g)
@@ -98,8 +100,8 @@ def test_incremental_in_pieces_matches_one_batch_solve_and_adds_only_what_is_new
         for k, p in zip(keys, poses):
             g.nodes[k] = p   # as the loop closer does: new nodes start from the corrected estimate
     # the same graph solved at once, in batch, from the odometry chain
-    batch = optimize(_graph(est, meas, loops, truth, n), BackendConfig())
-    _same_optimum(g, BackendConfig(), poses, batch, truth)
+    batch = optimize(_graph(est, meas, loops, truth, n), cfg)
+    _same_optimum(g, cfg, poses, batch, truth)
     assert _errors(poses, truth).max() < 0.15 * drift_before
 
 
@@ -112,3 +114,23 @@ def test_incremental_without_kernel_and_with_nothing_new_keeps_the_solution():
     _, again = solver.update(g)
     np.testing.assert_allclose(again, first, atol=1e-9)
     np.testing.assert_allclose(first, optimize(g, cfg).poses, atol=1e-6)
+
+
+def test_incremental_kernel_on_loops_bounds_a_wrong_loop_closure():
+    truth, est, meas, loops = _laps()
+    n = len(truth) - 1
+    solver, g = IncrementalSolver(BackendConfig()), None
+    for upto in (30, n):
+        g = _graph(est, meas, loops, truth, upto, g)
+        if upto == n:  # a false loop closure: node n "seen" 3 m off the start
+            g.add_edge(0, n, np.array([3.0, 0.0, 0.5]), LOOP, "loop")
+        keys, poses = solver.update(g)
+        for k, p in zip(keys, poses):
+            g.nodes[k] = p
+    clean = IncrementalSolver(BackendConfig()).update(_graph(est, meas, loops, truth, n))[1]
+    assert _errors(poses, truth).max() < _errors(clean, truth).max() + 0.05
+    # without the kernel the same loop drags the graph by metres
+    l2 = IncrementalSolver(BackendConfig(kernel="none"))
+    g2 = _graph(est, meas, loops, truth, n)
+    g2.add_edge(0, n, np.array([3.0, 0.0, 0.5]), LOOP, "loop")
+    assert _errors(l2.update(g2)[1], truth).max() > 1.0

@@ -7,7 +7,7 @@ and edges that are new since the previous one and re-eliminates the part of the 
 
 The robust kernels are graduated as in the batch solve (:class:`~.optimize.BackendConfig.graduated`), but
 only on the factors being added: they enter with the kernel constant ×100, are replaced by ×10, then by the
-configured constant, each step followed by relinearisation passes. A loop closure after long drift starts
+configured constant, each step followed by relinearisation passes until converged. A loop closure after long drift starts
 far from the estimate, where the narrow kernel gives it almost no weight; the wide steps pull the graph into
 its basin first. Factors already in the system keep their configured kernel.
 
@@ -23,10 +23,15 @@ from .graph import gaussian, values_to_array
 from .noise import KERNEL_DEFAULTS, robust
 from .optimize import BackendConfig, BackendError, _is_indeterminant
 
-#: relinearisation passes after each graduated step; a pass is one Gauss–Newton step on the variables
-#: whose linear delta exceeds the threshold (cheap once it has converged: nothing is relinearised)
-PASSES = 3
+#: at most this many relinearisation passes after each graduated step; a pass is one step on the variables
+#: whose linear delta exceeds the threshold, and the passes stop when it relinearises none (converged)
+MAX_PASSES = 30
 RELINEARIZE_THRESHOLD = 1e-3  # rad / m of the linear delta
+#: edge kinds that keep the kernel here. A sequential edge's kernel would stay at its narrowest once the edge
+#: is in the system, where the incremental solve can settle by giving up a scan match or odometry step (a
+#: lower robust cost, a torn trajectory) that the batch solve's graduated steps over every edge avoid;
+#: sequential edges are Gaussian here, and the final batch solve applies the configured kernels to them.
+ROBUST_KINDS = ("loop",)
 
 
 class IncrementalSolver:
@@ -63,7 +68,7 @@ class IncrementalSolver:
         constant = KERNEL_DEFAULTS[c.kernel] if c.kernel_constant is None else c.kernel_constant
         for e in edges:
             model = gaussian(e)
-            if e.kind in c.robust_edges:
+            if e.kind in c.robust_edges and e.kind in ROBUST_KINDS:
                 model = robust(model, c.kernel, None if constant is None else constant * scale)
             fg.add(gtsam.BetweenFactorPose2(e.i, e.j, gtsam.Pose2(*e.measurement), model))
         return fg
@@ -86,9 +91,11 @@ class IncrementalSolver:
                 added = list(result.getNewFactorsIndices())
                 # the prior stays; only the edges are swapped for the next (narrower) step
                 previous = added[1:] if (n == 0 and anchor is not None) else added
-                for _ in range(PASSES):
-                    self._isam.update()
-                self.updates += 1 + PASSES
+                self.updates += 1
+                for _ in range(MAX_PASSES):
+                    self.updates += 1
+                    if self._isam.update().getVariablesRelinearized() == 0:
+                        break
             estimate = self._isam.calculateEstimate()
         except RuntimeError as exc:
             if _is_indeterminant(exc):
