@@ -218,8 +218,24 @@ def calibrate_table(entry: dict) -> str:
                       "local minima", "window (s)", "wall (s)"], rows))
 
 
+def speed_table(entry: dict) -> str:
+    r = entry["results"]
+    logs = [(name, out) for name, out in r["bags"].items()] + [(f"dense floor {m} min", out)
+                                                             for m, out in r["curve"].items() if isinstance(out, dict) and "new" in out]
+    rows = []
+    for name, out in logs:
+        for variant in ("baseline", "new"):
+            row = out[variant]
+            rows.append([name, variant, f"{row['trans_m']:.4f}", f"{row['rot_deg']:.3f}", str(row["loops"]),
+                         f"{row['stage_cpu_s']['matching']:.1f}", f"{row['stage_cpu_s']['optimization']:.1f}",
+                         f"{row['cpu_s']:.1f}", f"{row['x_real']:.0f}×"])
+    return ("CPU seconds of one process; baseline: batch re-optimisations (`loop_closure.reoptimizer: lm`).\n\n"
+            + _table(["log", "variant", "translation (m)", "rotation (°)", "loops", "matching CPU (s)",
+                      "optimisation CPU (s)", "CPU (s)", "× real time"], rows))
+
+
 TABLES = {"demo": demo_table, "radish": radish_table, "generalization": generalization_table, "kernels": kernels_table,
-          "reading": reading_table, "calibrate": calibrate_table}
+          "reading": reading_table, "calibrate": calibrate_table, "speed": speed_table}
 
 
 def section(name: str, entry: dict) -> str:
