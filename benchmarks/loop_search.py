@@ -158,9 +158,10 @@ def main(argv=None) -> int:
             res = runs[0][0]
             e = relation_error(res.stamps, res.poses, rel)
             t = [r.report.timings_s for r, _, _ in runs]
+            tc = [r.report.cpu_s for r, _, _ in runs]
             row = dict(log=name, search=search, repeats=repeats,
                        loop_wall_s=median([x["loop_closure"] for x in t]),
-                       loop_cpu_s=median([x["loop_closure_cpu"] for x in t]),
+                       loop_cpu_s=median([x["loop_closure"] for x in tc]),
                        run_wall_s=median([w for _, w, _ in runs]), run_cpu_s=median([c for _, _, c in runs]),
                        tried=res.report.loop_closures.tried, loops=res.report.loop_closures.kept,
                        trans_mean_m=e.trans_mean, rot_mean_deg=e.rot_mean_deg, duration_s=res.report.duration_s)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import time
 from typing import Iterable
 
 import numpy as np
@@ -21,6 +20,7 @@ from .backend.loop_closer import LoopCloser
 from .config import PipelineConfig, load_config  # noqa: F401  (load_config: part of the public API)
 from .errors import RsmError
 from .result import RunResult, build_report
+from .stopwatch import Stopwatch, now
 from .tracking.dynamics import counts, label_scans
 from .tracking.tracker import Tracker
 
@@ -46,8 +46,8 @@ def run_scans(scans: Iterable, config: PipelineConfig, progress=None, source: st
     from .io.scans import with_sensor_facts
 
     scans = with_sensor_facts(scans, config.sensor.laser_offset, config.sensor.scan_duration)
-    timings = dict(read=0.0, matching=0.0, loop_closure=0.0, loop_closure_cpu=0.0, optimization=0.0, poses=0.0)
-    t_start = time.perf_counter()
+    timings = Stopwatch()
+    t_start = now()
     tracker = Tracker(config)
     closer = loop_closer(tracker, config)
     try:
@@ -78,32 +78,31 @@ def _run(scans, tracker, closer, config, progress, source, timings, t_start) -> 
             kept.append(scan)
         keyframe = tracker.add_scan(scan)
         if keyframe is not None and closer.due(keyframe):
-            t0, c0 = time.perf_counter(), time.process_time()
+            t0 = now()
             moved = closer.search(keyframe, tracker)
             if moved is not None:
                 tracker.set_poses(moved)
-            timings["loop_closure"] += time.perf_counter() - t0
-            timings["loop_closure_cpu"] += time.process_time() - c0  # this process's share
+            timings.add("loop_closure", t0)
         if progress is not None:
             progress.update(1)
     if progress is not None:
         progress.close()
     if len(tracker.keyframes) < 2:
         raise RsmError(f"{source or 'log'}: too short to match: {_too_short(tracker, config)}")
-    t0 = time.perf_counter()
+    t0 = now()
     solution = closer.solve(tracker.travelled)
-    timings["optimization"] += time.perf_counter() - t0
-    t0 = time.perf_counter()
+    timings.add("optimization", t0)
+    t0 = now()
     poses = tracker.scan_poses(solution.poses)
-    timings["poses"] = time.perf_counter() - t0
+    timings.add("poses", t0)
     kfs = tracker.keyframes
     labels, map_labels = _labels(config, kept, poses, [kf.scan_index for kf in kfs], timings) if labelling \
         else (None, None)
-    t0 = time.perf_counter()
+    t0 = now()
     marginals, note = _marginals(tracker.graph, solution.poses)
     covariances = None if marginals is None else marginals.covariances("world")
-    timings["covariances"] = time.perf_counter() - t0
-    timings["total"] = time.perf_counter() - t_start
+    timings.add("covariances", t0)
+    timings.add("total", t_start)
     report = build_report(tracker, closer, solution, config, source, timings, marginals)
     if note:
         report = dataclasses.replace(report, warnings=tuple(report.warnings) + (note,))
@@ -132,7 +131,7 @@ def _map_labelled(config) -> bool:
 
 def _labels(config, scans, poses, keyframe_scans, timings):
     """(labels of every scan or None, labels of the keyframes for the static map or None), timed."""
-    t0 = time.perf_counter()
+    t0 = now()
     d, persistence = config.dynamics, config.matcher.persistence
     labels = map_labels = None
     if d.labels:
@@ -140,7 +139,7 @@ def _labels(config, scans, poses, keyframe_scans, timings):
     if _map_labelled(config):
         map_labels = tuple(labels[i] for i in keyframe_scans) if labels is not None else \
             tuple(label_scans(scans, poses, persistence, d.window, d.stride, only=keyframe_scans))
-    timings["labels"] = time.perf_counter() - t0
+    timings.add("labels", t0)
     return labels, map_labels
 
 
@@ -174,14 +173,14 @@ def _too_short(tracker: Tracker, config: PipelineConfig) -> str:
             + " since the last; keyframes.* in the config)")
 
 
-def _timed(scans: Iterable, timings: dict):
-    """The scans, with the time spent reading them added to ``timings["read"]``."""
+def _timed(scans: Iterable, timings: Stopwatch):
+    """The scans, with the time spent reading them added to stage ``read``."""
     it = iter(scans)
     while True:
-        t0 = time.perf_counter()
+        t0 = now()
         try:
             scan = next(it)
         except StopIteration:
             return
-        timings["read"] += time.perf_counter() - t0
+        timings.add("read", t0)
         yield scan

@@ -9,7 +9,6 @@ back end does not depend on how the tracker stores them.
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -19,7 +18,9 @@ from .. import se2
 from . import loop_closure
 from .consistency import chain_poses, conflicting_loops, torn_intervals
 from ..graph import PoseGraph
+from ..stopwatch import Stopwatch, now
 from .graph import whitened_chi2
+from .incremental import IncrementalSolver
 from .loop_workers import MatchJob, MatchPool
 from .optimize import BackendConfig, BackendError, OptimizeResult, optimize
 
@@ -41,7 +42,7 @@ class LoopStats:
     condition_numbers: list = field(default_factory=list)
     #: every verification: (old keyframe, new keyframe, inlier ratio, gate χ² (NaN if not reached), code)
     attempts: list = field(default_factory=list)
-    optimization_s: float = 0.0
+    clock: Stopwatch = field(default_factory=Stopwatch)  # stage optimization: the re-optimisations
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,7 @@ class LoopCloser:
         self.pool = MatchPool(workers)
         #: old keyframe → path length when its verification failed (skipped for ``retry_after`` metres)
         self.set_aside: dict[int, float] = {}
+        self._incremental = IncrementalSolver(backend) if config.reoptimizer == "isam2" else None
 
     def close(self) -> None:
         self.pool.close()
@@ -149,18 +151,26 @@ class LoopCloser:
         return match.pose, verdict.covariance
 
     def _reoptimize(self) -> np.ndarray | None:
-        t0 = time.perf_counter()
+        t0 = now()
         try:
-            res = optimize(self.graph, dataclasses.replace(self.backend, optimizer="lm"))
+            keys, poses = self._solve_now()
         except BackendError:
+            self._incremental = None  # its state is undefined after a failure: batch solves from here on
             return None  # keep the front-end estimate; the final optimisation reports the problem
-        for k, p in zip(res.keys, res.poses):
+        for k, p in zip(keys, poses):
             self.graph.nodes[k] = p
         self._since_opt = 0
         self._epoch += 1  # the old places' local maps move with the keyframes
         self.stats.optimizations += 1
-        self.stats.optimization_s += time.perf_counter() - t0
-        return res.poses
+        self.stats.clock.add("optimization", t0)
+        return poses
+
+    def _solve_now(self):
+        """(keys, poses) of the whole graph now: incrementally (iSAM2) or by a batch LM solve."""
+        if self._incremental is not None:
+            return self._incremental.update(self.graph)
+        res = optimize(self.graph, dataclasses.replace(self.backend, optimizer="lm"))
+        return res.keys, res.poses
 
     # -- after the last scan ------------------------------------------------------------------------
     def solve(self, travelled) -> Solution:
