@@ -178,10 +178,10 @@ def build_report(tracker, closer, solution, config, source: str, timings: dict, 
     torn = closer.torn(solution.poses)
     jumps = _unsupported_jumps(g, solution.poses, config)
     wall, cpu = _stage_seconds(timings, st.clock, ls.clock)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     quality = quality_report(g, solution.poses, [kf.stamp for kf in kfs], [m[0] for m in st.keyframe_matches],
                              [kfs[t.j].stamp for t in torn], marginals)
-    wall["quality"] = round(time.perf_counter() - t0, 4)
+    wall["quality"], cpu["quality"] = round(time.perf_counter() - t0, 4), round(time.process_time() - c0, 4)
     return RunReport(
         log=source, scans=len(stamps), keyframes=len(kfs),
         duration_s=float(stamps[-1] - stamps[0]) if stamps else 0.0,

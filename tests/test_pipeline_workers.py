@@ -46,7 +46,7 @@ def test_one_and_two_workers_write_the_same_outputs(demo_start, tmp_path):
     reports = [json.loads((outs[w] / "report.json").read_text()) for w in (1, 2)]
     assert [r["config"].pop("workers") for r in reports] == [1, 2]   # the report says how it ran
     for r in reports:
-        r.pop("timings_s")
+        r.pop("timings_s"), r.pop("cpu_s")
     assert reports[0] == reports[1]
     lc = reports[0]["loop_closures"]
     assert lc["tried"] >= 4 and lc["kept"] >= 1   # the parallel path ran, and closed loops
