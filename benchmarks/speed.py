@@ -6,8 +6,8 @@
     .venv/bin/python benchmarks/speed.py --json benchmarks/results/speed.json
 
 Every log runs twice in the same process, one after the other: "baseline" restores the earlier settings
-through config overrides (every re-optimisation a batch Levenberg–Marquardt solve of the whole graph, every
-non-keyframe scan matched) and "new" is the defaults. CPU is ``time.process_time`` of this single process
+through config overrides (every re-optimisation a batch Levenberg–Marquardt solve of the whole graph, the map
+from every return, the correlative search scoring beams only) and "new" is the defaults. CPU is ``time.process_time`` of this single process
 (the honest measure on a shared machine); wall time is shown beside it. "x real" = log duration / CPU
 seconds. The relation errors (Kümmerle et al. 2009) show the speed-up did not cost accuracy.
 
@@ -27,8 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import REPO, shared_data, write_json  # noqa: E402
 
-#: the settings before the speed work, as overrides of the defaults
-BASELINE = {"loop_closure": {"reoptimizer": "lm"}}
+#: the settings at the start of this release, as overrides of the defaults: batch re-optimisations, the map
+#: from every return (no persistence labels of the keyframes), the correlative search on beam counts only
+BASELINE = {"loop_closure": {"reoptimizer": "lm"}, "dynamics": {"static_map": False},
+            "matcher": {"search_thinned": False}}
 STAGES = ("read", "matching", "loop_closure", "optimization", "poses")
 BAR_REAL_TIME, BAR_LINEAR = 80.0, 1.3
 
