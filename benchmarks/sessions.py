@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import tempfile
 from pathlib import Path
@@ -153,7 +154,7 @@ def sessions_case(world: str, seed: int, cut: int, tmp: Path) -> dict:
     report = json.loads((tmp / f"{world}_sessions" / "report.json").read_text())
     linked = [s["linked"] for s in report["sessions"]]
     out = {"seed": seed, "cut_waypoint": cut, "single": dict(single, seconds=round(t1.seconds, 1)),
-           "sessions_linked": linked, "link": report["sessions"][1]["link"]}
+           "sessions_linked": linked, "link": report["sessions"][1]["link"], "joint_graph": report["joint_graph"]}
     if all(linked):
         both = ate_of([tmp / f"{world}_sessions" / f"session_{k}" / "trajectory.tum" for k in (1, 2)],
                       [paths["s1"][1:], paths["s2"][1:]])
@@ -190,6 +191,13 @@ def main() -> int:
                 print(f"sessions {world} seed {seed}: single ATE {r['single']['ate_rmse_m']:.3f} m, "
                       + (f"two sessions ATE {r['sessions']['ate_rmse_m']:.3f} m, ratio {r['ratio']:.2f}"
                          if "sessions" in r else f"NOT linked: {r['link']}"), flush=True)
+    old = Path(args.out)
+    if not results["split"] and old.is_file():
+        # splitting not measured in this run: the previous file's split results are kept, with their origin
+        prev = json.loads(old.read_text())
+        results["split"] = prev["results"].get("split", {})
+        results["split_from"] = prev["results"].get("split_from") or {"command": prev["command"],
+                                                                        "commit": prev["commit"]}
     write_json(args.out, "sessions", results)
     return 0
 

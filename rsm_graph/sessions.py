@@ -151,6 +151,7 @@ class ManyResult:
     graph: object | None  # the joint PoseGraph of the linked sessions (None: only one session)
     link_edges: int  # place-match edges in it
     optimizer_error: tuple | None  # (initial, final) error of the joint optimisation
+    cross_loops: dict | None = None  # loop closures searched between linked sessions: tried/accepted/rejected/between_sessions
 
 
 def run_many(paths, config, skip_bad: bool = False, progress: bool = False) -> ManyResult:
@@ -204,6 +205,14 @@ def _link_all(sessions: list, decisions: tuple, config) -> ManyResult:
     new_poses, err = _optimize_joint(graph, config)
     for key, p in zip(sorted(graph.nodes), new_poses):
         graph.nodes[key] = np.asarray(p, float)
+    cross = _cross_session_loops(graph, sessions, offsets, links, config)
+    if cross["accepted"]:
+        new_poses, err = _optimize_joint(graph, config, reject=True)
+        for key, p in zip(sorted(graph.nodes), new_poses):
+            graph.nodes[key] = np.asarray(p, float)
+    # loop edges between sessions left in the final graph (place matches and cross-session loop closures)
+    cross["between_sessions"] = sum(1 for e in graph.edges if e.kind == "loop"
+                                    and _session_of(e.i, offsets) != _session_of(e.j, offsets))
     out = []
     for k, s in enumerate(sessions):
         if k not in frames:
@@ -214,7 +223,36 @@ def _link_all(sessions: list, decisions: tuple, config) -> ManyResult:
         m = links.get(k)
         out.append(dataclasses.replace(s, result=res, linked=True, linked_to=None if m is None else m[0] + 1,
                                        link=None if m is None else m[1]))
-    return ManyResult(tuple(out), decisions, graph, n_links, err)
+    return ManyResult(tuple(out), decisions, graph, n_links, err, cross)
+
+
+def _session_of(key: int, offsets: dict) -> int:
+    return max((o, k) for k, o in offsets.items() if o <= key)[1]
+
+
+def _cross_session_loops(graph, sessions, offsets: dict, links: dict, config) -> dict:
+    """Add the verified loop closures between each linked session and the session it was linked to
+    (:mod:`.backend.session_loops`, searched around the joint estimate in ``graph``) → their counts."""
+    from .backend.session_loops import cross_loops, session_keyframes
+
+    keys = sorted(graph.nodes)
+    kf = {}
+    for k, o in offsets.items():
+        r = sessions[k].result
+        kf[k] = session_keyframes(o, [graph.nodes[key] for key in keys[o:o + len(r.keyframe_poses)]],
+                                  r.keyframe_scans, config)
+    total = {"tried": 0, "accepted": 0, "rejected": {}}
+    if not config.loop_closure.enabled:
+        return total
+    for s, (m, link) in links.items():
+        found, counts = cross_loops(kf[m], kf[s], [(pm.place, pm.query) for pm in link.matches], config)
+        for c in found:
+            graph.add_edge(c.j, c.i, c.pose, c.covariance, "loop")
+        total["tried"] += counts["tried"]
+        total["accepted"] += counts["accepted"]
+        for code, n in counts["rejected"].items():
+            total["rejected"][code] = total["rejected"].get(code, 0) + n
+    return total
 
 
 def _joint_graph(sessions, frames: dict, links: dict):
@@ -242,12 +280,20 @@ def _joint_graph(sessions, frames: dict, links: dict):
     return g, offsets, n_links
 
 
-def _optimize_joint(graph, config):
-    """The joint optimum (poses in key order) and (initial, final) error; the start if it fails."""
+def _optimize_joint(graph, config, reject: bool = False):
+    """The joint optimum (poses in key order) and (initial, final) error; the start if it fails. With
+    ``reject``, loop edges the optimum rejects are dropped and the graph re-solved, as a run's final
+    optimisation does (:meth:`.backend.loop_closer.LoopCloser.remove_inconsistent`)."""
+    from .backend.loop_closer import LoopCloser
     from .backend.optimize import BackendError, optimize
 
     try:
         res = optimize(graph, config.backend)
+        if reject:
+            closer = LoopCloser(graph, config.loop_closure, config.matcher, config.backend, None,
+                                config.preprocess.min_points, config.submap.keyframes)
+            if closer.remove_inconsistent(res):
+                res = optimize(graph, dataclasses.replace(config.backend, graduated=False), res.poses)
     except BackendError:
         return np.array([graph.nodes[k] for k in sorted(graph.nodes)]), None
     return np.asarray(res.poses), (res.initial_error, res.final_error)
@@ -275,6 +321,7 @@ def many_report(many: ManyResult) -> dict:
             "unlinked": [s.index for s in many.sessions if not s.linked],
             "joint_graph": None if g is None else {
                 "nodes": len(g.nodes), "edges": len(g.edges), "place_edges": many.link_edges,
+                "cross_session_loops": many.cross_loops,
                 "initial_error": None if many.optimizer_error is None else many.optimizer_error[0],
                 "final_error": None if many.optimizer_error is None else many.optimizer_error[1]}}
 

@@ -125,3 +125,48 @@ def test_queries_are_tried_spread_over_the_session():
         order = spread_order(n)
         assert sorted(order) == list(range(n))
     assert spread_order(9)[:3] == [0, 8, 4]
+
+
+def _keyframes(log, offset, error, every=8):
+    from rsm_graph.backend.session_loops import session_keyframes
+    from rsm_graph.sim.simulate import to_scans
+
+    scans = to_scans(log)[::every]
+    truth = log.laser_truth()[::every]
+    return session_keyframes(offset, se2.compose(error, truth), scans, PipelineConfig()), truth
+
+
+@pytest.fixture(scope="module")
+def revisit():
+    """Two sessions driving the same warehouse aisle (ground truth poses, the second with a link error)."""
+    from rsm_graph.sim.simulate import SimConfig, generate
+    from rsm_graph.sim.world import load_world
+
+    w = load_world("warehouse")
+    a = generate(w, SimConfig(duration=8.0, movers=False), 1, route=[[3, 2.2], [37, 2.2]])
+    b = generate(w, SimConfig(duration=8.0, movers=False, start_stamp=2000.0), 2, route=[[4, 2.2], [37, 2.2]])
+    return a, b
+
+
+def test_cross_session_loops_measure_the_true_relative_pose_and_the_gate_rejects_a_wrong_link(revisit):
+    from rsm_graph.backend.session_loops import cross_loops
+
+    a, b = revisit
+    cfg = PipelineConfig()
+    old, ta = _keyframes(a, 0, np.zeros(3))
+    # a small link error: verified loop closures measure the true j_T_i, not the (wrong) estimate
+    new, tb = _keyframes(b, 100, np.array([0.06, -0.04, np.radians(0.4)]))
+    found, counts = cross_loops(old, new, [(0, 0)], cfg)
+    assert counts["accepted"] == len(found) >= 3, counts
+    right = len(found)
+    for c in found:
+        assert c.j < 100 <= c.i
+        true = se2.between(ta[c.j], tb[c.i - 100])
+        predicted = se2.between(old.poses[c.j], new.poses[c.i - 100])
+        d, p = se2.between(true, c.pose), se2.between(true, predicted)
+        assert np.hypot(d[0], d[1]) < 0.5 * np.hypot(p[0], p[1]) and abs(d[2]) < 0.5 * abs(p[2])
+    # a link 1.2 m off, tied at the start: near the tie, where the drift the gate allows is small, the χ²
+    # gate rejects the matches; far from it, 1.2 m is within the drift of the path and they are kept
+    wrong, _ = _keyframes(b, 100, np.array([1.2, 0.0, 0.0]))
+    found, counts = cross_loops(old, wrong, [(0, 0)], cfg)
+    assert counts["rejected"].get("gate", 0) >= 3 and len(found) < right, (counts, right)
