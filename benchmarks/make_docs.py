@@ -225,8 +225,10 @@ def sessions_table(entry: dict) -> str:
     rows = []
     for name, c in r["sessions"].items():
         both = c.get("sessions")
+        cross = ((c.get("joint_graph") or {}).get("cross_session_loops") or {}).get("between_sessions")
         rows.append([name, "yes" if all(c["sessions_linked"]) else "no",
-                     f"{len(c['link']['matches'])} / {c['link']['queries_tried']}", _f(c["single"]["ate_rmse_m"], 4),
+                     f"{len(c['link']['matches'])} / {c['link']['queries_tried']}",
+                     "-" if cross is None else str(cross), _f(c["single"]["ate_rmse_m"], 4),
                      _f(both and both["ate_rmse_m"], 4), _f(c.get("ratio"), 2)])
     return ("A log split in two files at half its duration and run as `rsm-graph run A B`, against the whole "
             "log: the largest difference of any scan pose.\n\n"
@@ -234,7 +236,8 @@ def sessions_table(entry: dict) -> str:
             + "\n\nA simulated route cut at a waypoint into two sessions 10 minutes apart, the second with its "
               "odometry restarted at zero, linked by the global place search; ATE (one rigid alignment of all "
               "poses) against the whole route run as one session in the same run.\n\n"
-            + _table(["world/seed", "linked", "agreeing matches / queries", "ATE one session (m)",
+            + _table(["world/seed", "linked", "agreeing matches / queries", "loop edges between sessions",
+                      "ATE one session (m)",
                       "ATE two sessions (m)", "ratio"], rows))
 
 
