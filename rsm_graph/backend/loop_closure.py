@@ -112,8 +112,16 @@ def candidates(i: int, poses: np.ndarray, travelled: np.ndarray, config: LoopClo
     old = np.nonzero(travelled[: i + 1] <= travelled[i] - config.min_travel)[0]
     if len(old) == 0:
         return []
-    d = np.hypot(*(poses[old, :2] - poses[i, :2]).T)
-    near = old[d <= radius]
+    return spaced_nearest(poses[old], poses[i], radius, spacing, config.max_candidates, old, set_aside)
+
+
+def spaced_nearest(poses: np.ndarray, at, radius: float, spacing: int, limit: int, ids=None,
+                   set_aside=()) -> list[int]:
+    """Ids of ``poses`` (ids: ``ids``, default their positions) within ``radius`` of ``at``, nearest first,
+    at least ``spacing`` apart and ``spacing`` from every id in ``set_aside``, at most ``limit`` of them."""
+    ids = np.arange(len(poses)) if ids is None else np.asarray(ids)
+    d = np.hypot(*(np.asarray(poses)[:, :2] - np.asarray(at)[:2]).T)
+    near = ids[d <= radius]
     order = near[np.argsort(d[d <= radius], kind="stable")]
     aside = np.asarray(sorted(set_aside), dtype=int)
     chosen: list[int] = []
@@ -122,7 +130,7 @@ def candidates(i: int, poses: np.ndarray, travelled: np.ndarray, config: LoopClo
             continue
         if all(abs(int(j) - c) >= spacing for c in chosen):
             chosen.append(int(j))
-        if len(chosen) == config.max_candidates:
+        if len(chosen) == limit:
             break
     return chosen
 

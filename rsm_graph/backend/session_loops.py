@@ -68,22 +68,6 @@ def _local(kf: SessionKeyframes, lo: int, hi: int, frame: int, voxel: float) -> 
     return merge(list(kf.points[lo:hi]), kf.poses[lo:hi], kf.poses[frame], voxel)
 
 
-def _nearest(i_pose, old: SessionKeyframes, radius: float, lc) -> list[int]:
-    """Keyframes of ``old`` within ``radius`` of ``i_pose``, nearest first, ``max_candidates`` of them at
-    least ``submap_keyframes`` apart (as :func:`.loop_closure.candidates` picks them)."""
-    d = np.hypot(*(old.poses[:, :2] - np.asarray(i_pose)[:2]).T)
-    spacing = max(1, lc.submap_keyframes)
-    chosen: list[int] = []
-    for j in np.argsort(d, kind="stable"):
-        if d[j] > radius:
-            break
-        if all(abs(int(j) - c) >= spacing for c in chosen):
-            chosen.append(int(j))
-        if len(chosen) == lc.max_candidates:
-            break
-    return chosen
-
-
 def cross_loops(old: SessionKeyframes, new: SessionKeyframes, ties, config) -> tuple[list, dict]:
     """Verified loop closures between the keyframes of session ``old`` and session ``new`` (both in one
     frame), given ``ties``: (old keyframe, new keyframe) pairs (local indices) already tying them →
@@ -104,7 +88,8 @@ def cross_loops(old: SessionKeyframes, new: SessionKeyframes, ties, config) -> t
         # candidates by the drift of the new session since its nearest tie; window and gate per candidate
         # by the drift along both paths (from the tie to j, and from the tie to i)
         radius, _ = loop_closure.search_extent(min(abs(new.travelled[i] - new.travelled[b]) for _, b in ties), lc)
-        cands = _nearest(new.poses[i], old, radius, lc)
+        cands = loop_closure.spaced_nearest(old.poses, new.poses[i], radius, max(1, lc.submap_keyframes),
+                                              lc.max_candidates)
         if not cands:
             continue
         source = _local(new, i - config.submap.keyframes + 1, i + 1, i, config.submap.voxel)
