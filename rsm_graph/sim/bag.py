@@ -4,16 +4,11 @@
 """
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_directory
-
-STORAGE = ("sqlite3", "mcap")
+from ..io.ros2_bag import write_bag_folder, yaw_quaternion
 
 
 def _stamp(typestore, t: float):
@@ -25,69 +20,42 @@ def _header(typestore, t: float, frame: str):
     return typestore.types["std_msgs/msg/Header"](stamp=_stamp(typestore, t), frame_id=frame)
 
 
-def _yaw_quaternion(typestore, yaw: float):
-    return typestore.types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=float(np.sin(yaw / 2)),
-                                                            w=float(np.cos(yaw / 2)))
-
-
 def write_ros2_bag(log, path, storage: str = "sqlite3") -> Path:
     """Write ``log`` (a :class:`~rsm_graph.sim.simulate.SimLog`) as the ROS 2 bag folder ``path``, atomically."""
-    from rosbags.rosbag2 import StoragePlugin
-    from rosbags.typesys import Stores, get_typestore
-
-    if storage not in STORAGE:
-        raise ValueError(f"storage must be one of {', '.join(STORAGE)}, not {storage!r}")
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    path = Path(path).absolute()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # rosbags names the storage file after the bag folder, so the bag is written under its final name in a
-    # staging folder, then swapped in whole
-    staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-    try:
-        _write(log, staging / path.name, plugin, ts)
-        with atomic_directory(path, "ros2-bag") as tmp:
-            for entry in (staging / path.name).iterdir():
-                os.replace(entry, tmp / entry.name)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return path
+    return write_bag_folder(path, storage, lambda writer, ts: _write(log, writer, ts))
 
 
-def _write(log, path: Path, plugin, ts) -> None:
-    from rosbags.rosbag2 import Writer
-
+def _write(log, writer, ts) -> None:
     T = ts.types
     lid = log.lidar
     angles = lid.angles()
     empty6 = np.zeros(36)
     zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
-    with Writer(path, version=8, storage_plugin=plugin) as writer:
-        c_scan = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
-        c_odom = writer.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
-        c_tf = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
-        ox, oy, oth = lid.offset_pose()
-        t0 = float(log.stamps[0])
-        tf = T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
-            header=_header(ts, t0, "base_link"), child_frame_id="laser",
-            transform=T["geometry_msgs/msg/Transform"](
-                translation=T["geometry_msgs/msg/Vector3"](x=float(ox), y=float(oy), z=0.0),
-                rotation=_yaw_quaternion(ts, float(oth))))])
-        writer.write(c_tf, int(round(t0 * 1e9)), bytes(ts.serialize_cdr(tf, tf.__msgtype__)))
-        for t, ranges, odom in zip(log.stamps.tolist(), log.ranges, log.odom):
-            ns = int(round(t * 1e9))
-            scan = T["sensor_msgs/msg/LaserScan"](
-                header=_header(ts, t, "laser"), angle_min=float(angles[0]), angle_max=float(angles[-1]),
-                angle_increment=float(angles[1] - angles[0]), time_increment=0.0,
-                scan_time=1.0 / lid.rate_hz, range_min=float(lid.range_min), range_max=float(lid.range_max),
-                ranges=np.asarray(ranges, dtype=np.float32), intensities=np.zeros(0, dtype=np.float32))
-            writer.write(c_scan, ns, bytes(ts.serialize_cdr(scan, scan.__msgtype__)))
-            pose = T["geometry_msgs/msg/Pose"](
-                position=T["geometry_msgs/msg/Point"](x=float(odom[0]), y=float(odom[1]), z=0.0),
-                orientation=_yaw_quaternion(ts, float(odom[2])))
-            msg = T["nav_msgs/msg/Odometry"](
-                header=_header(ts, t, "odom"), child_frame_id="base_link",
-                pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=empty6),
-                twist=T["geometry_msgs/msg/TwistWithCovariance"](
-                    twist=T["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=empty6))
-            writer.write(c_odom, ns, bytes(ts.serialize_cdr(msg, msg.__msgtype__)))
+    c_scan = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
+    c_odom = writer.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
+    c_tf = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
+    ox, oy, oth = lid.offset_pose()
+    t0 = float(log.stamps[0])
+    tf = T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+        header=_header(ts, t0, "base_link"), child_frame_id="laser",
+        transform=T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=float(ox), y=float(oy), z=0.0),
+            rotation=yaw_quaternion(ts.types, float(oth))))])
+    writer.write(c_tf, int(round(t0 * 1e9)), bytes(ts.serialize_cdr(tf, tf.__msgtype__)))
+    for t, ranges, odom in zip(log.stamps.tolist(), log.ranges, log.odom):
+        ns = int(round(t * 1e9))
+        scan = T["sensor_msgs/msg/LaserScan"](
+            header=_header(ts, t, "laser"), angle_min=float(angles[0]), angle_max=float(angles[-1]),
+            angle_increment=float(angles[1] - angles[0]), time_increment=0.0,
+            scan_time=1.0 / lid.rate_hz, range_min=float(lid.range_min), range_max=float(lid.range_max),
+            ranges=np.asarray(ranges, dtype=np.float32), intensities=np.zeros(0, dtype=np.float32))
+        writer.write(c_scan, ns, bytes(ts.serialize_cdr(scan, scan.__msgtype__)))
+        pose = T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(odom[0]), y=float(odom[1]), z=0.0),
+            orientation=yaw_quaternion(ts.types, float(odom[2])))
+        msg = T["nav_msgs/msg/Odometry"](
+            header=_header(ts, t, "odom"), child_frame_id="base_link",
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=empty6),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                twist=T["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=empty6))
+        writer.write(c_odom, ns, bytes(ts.serialize_cdr(msg, msg.__msgtype__)))
