@@ -116,6 +116,19 @@ def make_cases(n_pairs: int, seed: int = 7, scene_seed: int = 10_000, vary: bool
     return cases
 
 
+def reported(true_pose, r) -> bool:
+    """Does a failed match say so itself? Not converged, or degenerate with the heading right (< 1 deg)
+    and the position error along the weak direction (|cos| > 0.9 in x, y): what a caller can act on."""
+    if not r.converged:
+        return True
+    e = se2.between(true_pose, r.pose_vector())
+    if not r.degenerate or r.weak_direction is None or abs(e[2]) >= SUCCESS_R:
+        return False
+    v = np.asarray(r.weak_direction[:2], dtype=float)
+    n = np.hypot(e[0], e[1]) * np.linalg.norm(v)
+    return bool(n > 0 and abs(e[:2] @ v) / n > 0.9)
+
+
 def _bin(x, edges):
     return int(np.searchsorted(edges, x, side="right") - 1)
 
@@ -124,17 +137,19 @@ def robustness_section(cases, kernels=KERNELS, title=None):
     """Success table per kernel; returns {kernel: per-pair success (bool array)}."""
     print(title or f"\n## 2. Ray-cast pairs: {len(cases)} pairs, movers 0-40 %, initial error up to 30 deg / 1 m")
     print("success = < 5 cm and < 1 deg; case bins by mover share and by initial error (share of 30 deg / 1 m);")
-    print("degen = share flagged degenerate (warehouse lanes); ok|!deg = success among the pairs not flagged")
+    print("degen = share flagged degenerate (warehouse lanes); ok|!deg = success among the pairs not flagged;")
+    print("ok|flag = success, or a failure the match itself reports (not converged, or degenerate with the error")
+    print("along its weak direction and the heading right): a separate column, 'all' is the figure")
     mover_edges, init_edges = [0, 0.1, 0.2, 0.3, 0.41], [0, 0.34, 0.67, 1.01]
     header = (f"{'kernel':<15}{'all':>7}" + "".join(f"{'room' if k == 0 else 'wareh.':>8}" for k in range(2))
               + "".join(f"{f'mv<{mover_edges[b + 1]:.1f}':>9}" for b in range(4))
               + "".join(f"{f'err<{init_edges[b + 1]:.2f}':>10}" for b in range(3))
-              + f"{'degen':>7}{'ok|!deg':>8}{'ms':>8}")
+              + f"{'degen':>7}{'ok|!deg':>8}{'ok|flag':>8}{'ms':>8}")
     print(header)
     results = {}
     for kernel in kernels:
         cfg = kernel_config(kernel)
-        ok, kind_i, mv_b, in_b, ms, deg = [], [], [], [], [], []
+        ok, kind_i, mv_b, in_b, ms, deg, told = [], [], [], [], [], [], []
         for _, pair, guess, level in cases:
             r, dt = timed_match(pair.source, pair.target, guess, cfg)
             t, a = errors(pair.true_pose, r.pose_vector())
@@ -144,13 +159,14 @@ def robustness_section(cases, kernels=KERNELS, title=None):
             in_b.append(_bin(level, init_edges))
             ms.append(1e3 * dt)
             deg.append(r.degenerate)
-        ok, kind_i, mv_b, in_b, deg = map(np.asarray, (ok, kind_i, mv_b, in_b, deg))
+            told.append(ok[-1] or reported(pair.true_pose, r))
+        ok, kind_i, mv_b, in_b, deg, told = map(np.asarray, (ok, kind_i, mv_b, in_b, deg, told))
         cells = [ok.mean()] + [ok[kind_i == k].mean() for k in range(2)]
         cells += [ok[mv_b == b].mean() if (mv_b == b).any() else np.nan for b in range(4)]
         cells += [ok[in_b == b].mean() if (in_b == b).any() else np.nan for b in range(3)]
         row = f"{kernel:<15}" + f"{100 * cells[0]:>6.1f}%" + "".join(f"{100 * c:>7.1f}%" for c in cells[1:3])
         row += "".join(f"{100 * c:>8.1f}%" for c in cells[3:7]) + "".join(f"{100 * c:>9.1f}%" for c in cells[7:])
-        row += f"{100 * deg.mean():>6.1f}%{100 * ok[~deg].mean():>7.1f}%"
+        row += f"{100 * deg.mean():>6.1f}%{100 * ok[~deg].mean():>7.1f}%{100 * told.mean():>7.1f}%"
         print(row + f"{median(ms):>8.2f}")
         results[kernel] = ok
     rate = {k: float(v.mean()) for k, v in results.items()}

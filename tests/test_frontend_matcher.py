@@ -135,6 +135,23 @@ def test_disjoint_scans_fail_cleanly_without_nan():
     assert np.isfinite(r.pose_vector()).all() and np.isfinite(r.covariance).all()
 
 
+def test_a_match_the_scans_cannot_determine_returns_the_guess_with_no_information():
+    # five source points among eight unrelated target points: the first steps pair a few of them, then
+    # the annealed gate leaves fewer than three and no pose is determined (the last steps drifted 0.7 m)
+    rng = np.random.default_rng(1)
+    target = rng.uniform(-3, 3, size=(8, 2))
+    source = rng.uniform(-3, 3, size=(5, 2))
+    guess = np.zeros(3)
+    r = match_scans(source, target, guess, initial_search="never")
+    assert not r.converged
+    np.testing.assert_allclose(r.pose_vector(), guess)
+    assert np.all(np.diag(r.covariance)[:2] >= 1e4)
+    far = rng.uniform(0, 1, size=(50, 2)) + [10.0, 0.0]   # nothing within the gate or the search window
+    r = match_scans(far, target, [0.3, -0.2, 0.1])
+    assert not r.converged
+    np.testing.assert_allclose(r.pose_vector(), [0.3, -0.2, 0.1])
+
+
 @pytest.mark.parametrize("source, message", [
     (np.zeros((5, 3)), "shape"),
     (np.zeros(10), "shape"),

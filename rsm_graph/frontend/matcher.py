@@ -321,6 +321,10 @@ def match_scans(source, target, initial_guess=None, config: MatchConfig | None =
         for start in starts:
             runs.append(_refine(src, tgt, start, cfg, prior, True, keep))
     best = _best([r for r, _ in runs], cfg, keep)
+    if best.residuals is None:
+        # no run determined a pose: the scans say nothing, so the answer is the caller's guess (with the
+        # uninformative covariance), not wherever the last under-determined steps drifted to
+        return replace(best, pose=se2.canonical(guess))
     state = next(st for r, st in runs if r is best)
     return _graduate(best, state, src, tgt, cfg, prior, keep)
 
