@@ -23,7 +23,17 @@
    time than it gained): loop closures that agree over short odometry segments form groups
    (:mod:`rsm_graph.study.groups`); a whole group is dropped when removing it lowers the total χ² of the
    graph by more than χ²_{3k}(99 %) · s (k = its size).
-6. Polish: the chosen candidate's own cost on the full graph (least squares on its set, or the robust
+6. Evidence (``evidence``, on by default, when the odometry is one chain): loop closures that agree over
+   short odometry segments form groups (:mod:`rsm_graph.study.groups`); the groups with a member
+   accepted above are admitted or not as a whole by their Bayes factor against "the place recognition
+   matched some other place" (:mod:`rsm_graph.study.evidence`: the odometry's prediction under its
+   stated noise vs a uniform place in the map's extent, each group conditioned on those admitted
+   before it). The χ² stages alone cannot reject a consistent wrong group on a graph whose stated
+   odometry noise lets the odometry bend to fit it; the Bayes factor pays for that freedom (Occam
+   factor). Accepted loop closures outside the admitted groups are dropped, and members of admitted
+   groups that the χ² stages left out (the heavy tail of real residuals, which the set's scale s
+   cuts off) are taken back, each only when a χ² increment test agrees (:func:`_evidence_step`).
+7. Polish: the chosen candidate's own cost on the full graph (least squares on its set, or the robust
    kernel for the robust candidate), from the expanded folded solution, so the answer is that cost's
    optimum and not its first-order folded approximation.
 
@@ -58,6 +68,7 @@ class VerifyConfig:
     check_tol: float = 1e-3
     check_groups: int = 8        # groups tested per round: those with the largest χ² per degree of freedom
     check_rounds: int = 0        # rounds of the group check (one group dropped per round); off by default
+    evidence: bool = True        # step 6: groups judged by their Bayes factor against aliasing (study.evidence)
 
 
 @dataclass(frozen=True)
@@ -68,7 +79,8 @@ class Verified:
     scale: float             # s of the gates
     groups: np.ndarray       # (L,) group label of each loop closure (its own index without a group check)
     groups_dropped: int
-    chosen: str              # which candidate won (step 4): "screened", "robust", "regated" ("none": no loop closure)
+    chosen: str              # which candidate won (step 4): "screened", "robust", "regated"; "evidence": step 6
+                             # changed the set; "none": no loop closure
 
 
 def _lm(fg, values, max_iterations=100, tol=1e-5):
@@ -81,7 +93,7 @@ def _lm(fg, values, max_iterations=100, tol=1e-5):
 
 
 def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig(), screen=None) -> Verified:
-    """Steps 1–6 of the module docstring on ``graph`` from dead reckoning (ids, p0); every solve runs on
+    """Steps 1–7 of the module docstring on ``graph`` from dead reckoning (ids, p0); every solve runs on
     the folded graph. ``screen``: the screened method's settings (:class:`rsm_graph.study.solve.ScreenConfig`)."""
     from .solve import ScreenConfig
 
@@ -103,9 +115,48 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig(),
               if cfg.check_rounds > 0 else np.arange(L))
     accepted, kp, dropped = _group_check(folded, kp, accepted, labels, s)
     poses = folded.R.expand(kp)
-    if len(folded.R.key) < len(ids):
+    evidence = None
+    if cfg.evidence:
+        from .evidence import admitted_groups
+
+        labels_e = loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
+        evidence = admitted_groups(graph, ids, p0, lc_index, labels_e, among=accepted)
+    if evidence is not None:
+        accepted, kp, chosen = _evidence_step(folded, kp, accepted, evidence, s, chosen)
+        poses = folded.R.expand(kp)
+    if chosen == "evidence" or len(folded.R.key) < len(ids):
         poses, accepted = _polish(folded, graph, ids, poses, lc_index, accepted, chosen == "robust", cfg.kernel)
     return Verified(poses, accepted, folded.iterations, s, labels, dropped, chosen)
+
+
+def _evidence_step(folded, kp, accepted, evidence, s: float, chosen: str):
+    """Step 6 (:class:`rsm_graph.study.evidence.Evidence`): (accepted, key poses, chosen).
+
+    Veto: the accepted loop closures outside the admitted groups are dropped when they are inconsistent
+    with the rest — dropping them lowers the total χ² of the least-squares solution by more than
+    χ²_{3k}(1 − α) · s (k of them, s the set's scale, as for every gate here). Rescue: members of admitted
+    groups with their own factor > 0 that the χ² stages left out join when the rest accepts them under
+    the stated noise — adding them raises the total χ² by at most χ²_{3k}(1 − α) (the gate never wider
+    than the stated model; they already carry the evidence's independent vote)."""
+    drop = accepted & ~evidence.admitted
+    add = evidence.admitted & evidence.member & ~accepted
+    if not drop.any() and not add.any():
+        return accepted, kp, chosen
+    kp = folded.solve(accepted, start=kp)
+    F = folded.total(kp, accepted)
+    if drop.any():
+        kept = accepted & ~drop
+        kv = folded.solve(kept, start=kp)
+        Fv = folded.total(kv, kept)
+        if F - Fv > chi2_isf(1 - P_GATE, 3 * int(drop.sum())) * s:
+            accepted, kp, F = kept, kv, Fv
+    add &= ~accepted
+    if add.any():
+        grown = accepted | add
+        kg = folded.solve(grown, start=kp)
+        if folded.total(kg, grown) - F <= chi2_isf(1 - P_GATE, 3 * int(add.sum())):
+            accepted, kp = grown, kg
+    return accepted, kp, "evidence"
 
 
 def _polish(folded, graph, ids, poses, lc_index, accepted, robust: bool, kernel: str):
