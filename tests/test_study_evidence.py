@@ -72,7 +72,7 @@ def test_true_groups_admitted_aliasing_groups_not(seed):
     ids, dead = spanning_tree_poses(c.graph)
     cfg = VerifyConfig()
     labels = loop_closure_groups(c.graph, lc, cfg.group_radius, (ids, dead), cfg.group_gate)
-    admitted = admitted_groups(c.graph, ids, dead, lc, labels).admitted
+    admitted = admitted_groups(c.graph, ids, dead, lc, labels)
     wrong = c.is_outlier[lc]
     assert admitted[~wrong].all()
     assert not admitted[wrong].any()

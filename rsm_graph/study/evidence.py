@@ -22,8 +22,6 @@ nothing here is tuned — the only quantities are the stated noise model and the
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .. import se2
@@ -59,9 +57,9 @@ def relative_covariance(G, dead, i: int, j: int) -> np.ndarray:
     return A @ (G[j] - G[i]) @ A.T
 
 
-def admitted_groups(graph, ids, dead, lc_index, labels, among=None) -> Evidence | None:
-    """The groups the odometry has evidence for (module docstring), and each member's own factor given
-    them; None when the odometry is not one chain. ``labels``: group of each loop closure (positions in
+def admitted_groups(graph, ids, dead, lc_index, labels, among=None) -> np.ndarray | None:
+    """(L,) bool: the loop closures of the groups the odometry has evidence for (module docstring); None
+    when the odometry is not one chain. ``labels``: group of each loop closure (positions in
     ``lc_index``); ``among`` (L,) bool: only the groups with a member in it are candidates, represented by
     those members (e.g. the loop closures a χ² stage accepted; default all)."""
     ids = np.asarray(ids)
@@ -70,30 +68,15 @@ def admitted_groups(graph, ids, dead, lc_index, labels, among=None) -> Evidence 
         return None
     L = len(lc_index)
     among = np.ones(L, dtype=bool) if among is None else np.asarray(among, dtype=bool)
-    admitted, member = np.zeros(L, dtype=bool), np.zeros(L, dtype=bool)
     if not among.any():
-        return Evidence(admitted, member)
+        return np.zeros(L, dtype=bool)
     ij, z, info = graph.arrays()
-    candidates = np.nonzero(np.isin(labels, labels[among]))[0]            # members of candidate groups
-    reps = np.searchsorted(candidates, _representatives(labels, ij[lc_index], among))
-    model = _Joint(G, dead, np.searchsorted(ids, ij[lc_index[candidates]]), z[lc_index[candidates]],
-                   info[lc_index[candidates]])
+    reps = lc_index[_representatives(labels, ij[lc_index], among)]
+    model = _Joint(G, dead, np.searchsorted(ids, ij[reps]), z[reps], info[reps])
     span = np.ptp(dead[:, :2], axis=0)
     log_v = float(np.log(np.prod(np.maximum(span, 1.0)) * 2 * np.pi))
-    chosen = model.greedy(reps, log_v)
-    ok_groups = labels[candidates[chosen]]
-    admitted[candidates] = np.isin(labels[candidates], ok_groups)
-    rest = np.setdiff1d(np.arange(len(candidates)), chosen)   # the chosen are the evidence itself
-    own = np.ones(len(candidates), dtype=bool)
-    own[rest] = model.scores(rest, log_v) > 0
-    member[candidates] = admitted[candidates] & own
-    return Evidence(admitted, member)
-
-
-@dataclass(frozen=True)
-class Evidence:
-    admitted: np.ndarray   # (L,) bool: in a group the odometry has evidence for
-    member: np.ndarray     # (L,) bool: admitted, and its own log factor given the admitted groups is > 0
+    chosen = model.greedy(np.arange(len(reps)), log_v)
+    return np.isin(labels, labels[np.searchsorted(lc_index, reps[chosen])])
 
 
 def _representatives(labels, ij, among) -> np.ndarray:
@@ -125,7 +108,8 @@ class _Joint:
         self.blocks = np.einsum("rab,rbc,rdc->rad", self.A, self._chain(np.arange(R), self.i, self.j),
                                 self.A) + self.noise
         self.mu = np.zeros((R, 3))
-        self.W = np.zeros((R, 3, 0))
+        self.W = np.zeros((3 * R, 3 * min(R, 32)))   # factor columns, grown by doubling
+        self.k = 0                                   # columns in use
 
     def _chain(self, rows, i, j):
         """Cov(ε_j − ε_i of each row's loop closure, ε_j − ε_i of the one given by (i, j)) (R, 3, 3)."""
@@ -150,10 +134,15 @@ class _Joint:
 
     def condition(self, g: int) -> None:
         L = np.linalg.cholesky(self.blocks[g])
-        col = self.column(g) - np.einsum("rak,bk->rab", self.W, self.W[g])      # P[:, g]
-        w = np.linalg.solve(L, col.transpose(0, 2, 1)).transpose(0, 2, 1)       # P[:, g] L⁻ᵀ
-        self.mu = self.mu + w @ np.linalg.solve(L, self.e[g] - self.mu[g])
-        self.W = np.concatenate([self.W, w], axis=2)
+        R, W = len(self.e), self.W[:, :self.k]
+        col = self.column(g).reshape(3 * R, 3) - W @ W[3 * g:3 * g + 3].T          # P[:, g]
+        w = np.linalg.solve(L, col.T).T                                             # P[:, g] L⁻ᵀ
+        self.mu = self.mu + (w @ np.linalg.solve(L, self.e[g] - self.mu[g])).reshape(R, 3)
+        if self.k + 3 > self.W.shape[1]:
+            self.W = np.hstack([self.W, np.zeros_like(self.W)])
+        self.W[:, self.k:self.k + 3] = w
+        self.k += 3
+        w = w.reshape(R, 3, 3)
         self.blocks = self.blocks - np.einsum("rij,rkj->rik", w, w)
 
     def greedy(self, candidates, log_v: float) -> np.ndarray:

@@ -129,34 +129,35 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig(),
     return Verified(poses, accepted, folded.iterations, s, labels, dropped, chosen)
 
 
-def _evidence_step(folded, kp, accepted, evidence, s: float, chosen: str):
-    """Step 6 (:class:`rsm_graph.study.evidence.Evidence`): (accepted, key poses, chosen).
+def _evidence_step(folded, kp, accepted, admitted, s: float, chosen: str):
+    """Step 6 (``admitted``: the loop closures of the admitted groups): (accepted, key poses, chosen).
 
     Veto: the accepted loop closures outside the admitted groups are dropped when they are inconsistent
     with the rest — dropping them lowers the total χ² of the least-squares solution by more than
     χ²_{3k}(1 − α) · s (k of them, s the set's scale, as for every gate here). Rescue: members of admitted
-    groups with their own factor > 0 that the χ² stages left out join when the rest accepts them under
+    groups that the χ² stages left out join when the rest accepts them under
     the stated noise — adding them raises the total χ² by at most χ²_{3k}(1 − α) (the gate never wider
     than the stated model; they already carry the evidence's independent vote)."""
-    drop = accepted & ~evidence.admitted
-    add = evidence.admitted & evidence.member & ~accepted
+    drop = accepted & ~admitted
+    add = admitted & ~accepted
     if not drop.any() and not add.any():
         return accepted, kp, chosen
+    kp0 = kp
     kp = folded.solve(accepted, start=kp)
     F = folded.total(kp, accepted)
+    changed = False
     if drop.any():
         kept = accepted & ~drop
         kv = folded.solve(kept, start=kp)
         Fv = folded.total(kv, kept)
         if F - Fv > chi2_isf(1 - P_GATE, 3 * int(drop.sum())) * s:
-            accepted, kp, F = kept, kv, Fv
-    add &= ~accepted
+            accepted, kp, F, changed = kept, kv, Fv, True
     if add.any():
         grown = accepted | add
         kg = folded.solve(grown, start=kp)
         if folded.total(kg, grown) - F <= chi2_isf(1 - P_GATE, 3 * int(add.sum())):
-            accepted, kp = grown, kg
-    return accepted, kp, "evidence"
+            accepted, kp, changed = grown, kg, True
+    return (accepted, kp, "evidence") if changed else (accepted, kp0, chosen)
 
 
 def _polish(folded, graph, ids, poses, lc_index, accepted, robust: bool, kernel: str):
