@@ -15,9 +15,12 @@ For every case and configuration variant, in the same run:
   trajectory's SE(2) alignment) against the reference map of the static world's scans at the
   ground-truth poses of the same keyframes. Ghost cells: occupied in the run's map, free in the
   reference; missed walls: occupied in the reference, not occupied in the run's map. "before" maps
-  every return, "after" the static ones (the default), "oracle" excludes exactly the beams the simulator
-  labels as on a moving body (the floor label-based exclusion can reach: a parked cart, a pallet before
-  it is relocated or a door at rest are in the log but not in the static world). "Mover ghosts" are the
+  every return in accumulated log-odds; "labels" the static returns in accumulated log-odds (the map
+  until the change rule); "after" the run's map as written (the default: static returns and the change
+  rule, dynamics.clear_views); "oracle" the same with exactly the beams the simulator labels as on a
+  moving body excluded (the floor of label-based exclusion: a parked cart, a pallet before it is
+  relocated or a door at rest are in the log but not in the static world; only the change rule removes
+  them, and only once the log shows their place free). "Mover ghosts" are the
   ghosts that are not such bodies at rest: cells that the log's own scans at the true poses, without the
   simulator's mover beams, do not show occupied either (trails of moving bodies, misplaced cells);
 * ATE rmse (after SE(2) alignment) of the run and of the wheel odometry.
@@ -85,6 +88,7 @@ def map_scores(grid, ref, tolerance: int = 1, logged=None) -> tuple[int, int, in
 
 def run_case(name, world, seed, duration, variants) -> list[dict]:
     from rsm_graph import se2
+    from rsm_graph.io.clearing import grid_options
     from rsm_graph.io.occupancy import build_grid
     from rsm_graph.metrics import align_se2, ate
     from rsm_graph.pipeline import load_config, run_scans
@@ -118,26 +122,29 @@ def run_case(name, world, seed, duration, variants) -> list[dict]:
         kscans = [scans[i] for i in kf]
         ref = build_grid(gt[kf], [static_scans[i] for i in kf], frame="laser")
         logged = build_grid(gt[kf], kscans, frame="laser", hit_masks=[~log.on_mover[i] for i in kf])
+        rule = grid_options(config, 0.05)
         all_map = build_grid(kposes, kscans, frame="laser")
-        static_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~res.labels[i] for i in kf])
-        oracle_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~log.on_mover[i] for i in kf])
+        label_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~res.labels[i] for i in kf])
+        static_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~res.labels[i] for i in kf], **rule)
+        oracle_map = build_grid(kposes, kscans, frame="laser", hit_masks=[~log.on_mover[i] for i in kf], **rule)
         g0, v0, m0 = map_scores(all_map, ref, logged=logged)
+        gl, _vl, ml = map_scores(label_map, ref, logged=logged)
         g1, v1, m1 = map_scores(static_map, ref, logged=logged)
         g2, v2, m2 = map_scores(oracle_map, ref, logged=logged)
         rows.append(dict(case=name, variant=variant, scans=len(scans), seconds=round(seconds, 1),
                          label_s=res.report.timings_s.get("labels", 0.0),
                          p_before=before.precision, r_before=before.recall,
                          p_after=after.precision, r_after=after.recall,
-                         ghosts_before=g0, ghosts_after=g1, ghosts_oracle=g2, movers_before=v0, movers_after=v1,
-                         movers_oracle=v2, missed_before=m0, missed_after=m1, missed_oracle=m2,
+                         ghosts_before=g0, ghosts_labels=gl, ghosts_after=g1, ghosts_oracle=g2, movers_before=v0, movers_after=v1,
+                         movers_oracle=v2, missed_before=m0, missed_labels=ml, missed_after=m1, missed_oracle=m2,
                          ate=a.rmse, ate_odom=ate_odom))
         print(_line(rows[-1]), flush=True)
     return rows
 
 
 COLS = ("case", "variant", "scans", "seconds", "p_before", "r_before", "p_after", "r_after", "ghosts_before",
-        "ghosts_after", "ghosts_oracle", "movers_before", "movers_after", "movers_oracle", "missed_before",
-        "missed_after", "missed_oracle", "ate", "ate_odom")
+        "ghosts_labels", "ghosts_after", "ghosts_oracle", "movers_before", "movers_after", "movers_oracle",
+        "missed_before", "missed_labels", "missed_after", "missed_oracle", "ate", "ate_odom")
 
 
 def _line(row) -> str:
@@ -177,11 +184,12 @@ def main() -> int:
         med = {c: median([r[c] for r in wr]) for c in COLS[4:]}
         summary[v] = med
         print(f"  {v:8s} labels before P {med['p_before']:.3f} R {med['r_before']:.3f} -> after P "
-              f"{med['p_after']:.3f} R {med['r_after']:.3f}; ghosts {med['ghosts_before']:.0f} -> "
-              f"{med['ghosts_after']:.0f} (ratio {med['ghosts_after'] / max(med['ghosts_before'], 1):.2f}, oracle "
+              f"{med['p_after']:.3f} R {med['r_after']:.3f}; ghosts {med['ghosts_before']:.0f} -> labels "
+              f"{med['ghosts_labels']:.0f} -> {med['ghosts_after']:.0f} (ratio {med['ghosts_after'] / max(med['ghosts_before'], 1):.2f}, oracle "
               f"{med['ghosts_oracle']:.0f}); mover ghosts {med['movers_before']:.0f} -> {med['movers_after']:.0f} "
               f"(ratio {med['movers_after'] / max(med['movers_before'], 1):.2f}, oracle {med['movers_oracle']:.0f}); "
-              f"missed walls {med['missed_before']:.0f} -> {med['missed_after']:.0f} (oracle "
+              f"missed walls {med['missed_before']:.0f} -> labels {med['missed_labels']:.0f} -> "
+              f"{med['missed_after']:.0f} (oracle "
               f"{med['missed_oracle']:.0f}); "
               f"ATE {med['ate']:.3f} m (odometry {med['ate_odom']:.3f} m)")
     for r in rows:

@@ -30,6 +30,8 @@ dynamics:
   stride: 5
   prior_weights: false
   static_map: true
+  clear_views: 2
+  clear_sigmas: 3.0
 odometry:
   sigma_xy: 0.02
   sigma_xy_per_m: 0.1

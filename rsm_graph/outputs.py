@@ -63,6 +63,7 @@ def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
 
 def _grid(result):
     """The run's occupancy grid (from the keyframes) and the note of its plan (empty if as configured)."""
+    from .io.clearing import grid_options
     from .io.occupancy import build_grid, plan_grid
 
     # keyframe poses are laser poses: the grid must not apply the laser offset again
@@ -72,8 +73,9 @@ def _grid(result):
         # dynamic returns mark nothing occupied (their rays still clear what they cross)
         masks = [~d for d in result.keyframe_labels]
     plan = plan_grid(result.keyframe_poses, scans, resolution=result.config.output.map_resolution, frame="laser")
+    clearing = grid_options(result.config, plan.resolution) if result.config.dynamics.static_map else {}
     grid = build_grid(result.keyframe_poses, scans, resolution=plan.resolution, frame="laser",
-                      max_range=plan.max_range, hit_masks=masks)
+                      max_range=plan.max_range, hit_masks=masks, **clearing)
     return grid, plan.note
 
 

@@ -2,7 +2,8 @@
 
 Small simulated rooms of a few seconds: a person walking through is labelled dynamic and leaves no
 trace in the map; a parked cart that never moves is static and stays in the map; a door seen closed on
-the first lap and open on the second is cleared.
+the first lap and open on the second is cleared; a cart that rests through the first pass and is then
+taken away is cleared by the map's change rule.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import pytest
 
 from rsm_graph.config import ConfigError
 from rsm_graph.frontend.config import PersistenceConfig
+from rsm_graph.io.clearing import grid_options
 from rsm_graph.io.labels import read_labels
 from rsm_graph.io.occupancy import build_grid
 from rsm_graph.pipeline import load_config, run_scans, write_outputs
@@ -129,6 +131,31 @@ def test_door_open_between_laps_is_cleared():
     grid = build_grid(gt, scans, frame="laser", hit_masks=[~d for d in labels])
     assert not _occupied(grid, (9.0 + 0.02, 3.0))       # cleared once seen open
     assert _occupied(grid, (10.0 - 0.02, 3.0))          # the wall behind the doorway
+
+
+def test_cart_that_rests_then_leaves_is_cleared():
+    # a cart stands beside the lane while the robot drives down it, turns and starts back (11.5 s, every
+    # scan sees it); then it is taken away (to a place outside the room) and the robot sees its place free
+    # for the last 2.5 s. The map uses every third scan (keyframes 0.3 m apart at 1 m/s): 7 views of the
+    # place free, too few to outweigh the rest in accumulated log-odds, enough for the change rule
+    cart = {"kind": "relocated", "poses": [[5.0, 3.6, 0], [20.0, 20.0, 0]], "times": [11.5], "size": [1.2, 0.8]}
+    world = _room(movers=[cart], route=((1.0, 1.5), (8.5, 1.5), (1.0, 1.5)))
+    log = generate(world, replace(SimConfig(), duration=14.0), seed=7)
+    scans = to_scans(log)
+    gt = log.laser_truth()
+    labels = label_scans(scans, gt, PersistenceConfig())
+    kw = dict(frame="laser", hit_masks=[~d for d in labels], scan_step=3)
+    face = [(x, 3.2 + 0.02) for x in np.arange(4.6, 5.45, 0.1)]
+    kept = build_grid(gt, scans, **kw, **grid_options(load_config(None, {"dynamics": {"clear_views": 0}}), 0.05))
+    assert np.mean([_occupied(kept, p) for p in face]) > 0.7       # accumulated log-odds: the rest outweighs
+    cleared = build_grid(gt, scans, **kw, **grid_options(load_config(None, {}), 0.05))
+    assert not any(_occupied(cleared, p) for p in face)             # the change rule: free since it left
+    # the walls: every occupied cell of the accumulated grid away from the cart is occupied with the rule too
+    t = kept.trinary()
+    rr, cc = np.nonzero(t == 1)
+    x, y = kept.origin[0] + (cc + 0.5) * 0.05, kept.origin[1] + (rr + 0.5) * 0.05
+    away = np.hypot(x - 5.0, y - 3.6) > 0.9
+    assert away.sum() > 400 and (cleared.trinary()[rr[away], cc[away]] == 1).all()
 
 
 def test_dynamics_config_keys_work():

@@ -171,6 +171,7 @@ def _write_demo(out, inputs, result, base, trajectories, summary, log) -> list:
     from dataclasses import replace
 
     from ..atomic import atomic_directory, write_json
+    from ..io.clearing import grid_options
     from ..io.occupancy import build_grid, plan_grid
     from ..io.plot import plot_trajectory_png
     from ..io.tum import write_tum
@@ -188,8 +189,9 @@ def _write_demo(out, inputs, result, base, trajectories, summary, log) -> list:
         plan = plan_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
                          resolution=config.output.map_resolution)
         masks = None if result.keyframe_labels is None else [~d for d in result.keyframe_labels]
+        clearing = grid_options(config, plan.resolution) if config.dynamics.static_map else {}
         grid = build_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
-                          resolution=plan.resolution, max_range=plan.max_range, hit_masks=masks)
+                          resolution=plan.resolution, max_range=plan.max_range, hit_masks=masks, **clearing)
         kf = result.keyframe_poses
         plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories=trajectories,
                             loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],

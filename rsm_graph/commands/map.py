@@ -8,7 +8,9 @@ from ._logargs import add_log_arguments, check_numbers, open_log, skipped_note
 HELP = "build an occupancy grid (map.pgm + map.yaml) and map.png from a log and a TUM trajectory"
 DESCRIPTION = (HELP + ". Each scan is placed at the trajectory pose with the nearest stamp (within --tol); "
                "scans without one are left out. Returns that temporal persistence labels dynamic (moving people, "
-               "carts) mark no cell occupied, their rays still clear the cells they cross, unless --keep-dynamic. "
+               "carts) mark no cell occupied, their rays still clear the cells they cross, and a cell that later rays "
+               "pass clearly through is free however long a body rested there (the change rule, "
+               "dynamics.clear_views), unless --keep-dynamic. "
                "The output folder is replaced atomically.")
 
 
@@ -28,7 +30,8 @@ def add_arguments(parser) -> None:
                         help="clip beams to this range (m) (default: no clipping)")
     parser.add_argument("--keep-dynamic", action="store_true",
                         help="map every return, also those temporal persistence labels dynamic (against the "
-                             "neighbouring scans, at the trajectory's poses); by default they mark nothing occupied")
+                             "neighbouring scans, at the trajectory's poses), in accumulated log-odds without the change "
+                             "rule; by default they mark nothing occupied")
     parser.add_argument("--static", action="store_true", help=argparse.SUPPRESS)  # the default; kept for scripts
     parser.add_argument("--title", help="PNG title (default: the log's file name)")
 
@@ -91,6 +94,8 @@ def _write(args, reader, used_scans, used_poses, frame, total, label, traj) -> N
     from pathlib import Path
 
     from ..atomic import atomic_directory
+    from ..config import PipelineConfig
+    from ..io.clearing import grid_options
     from ..io.mapfile import write_map
     from ..io.occupancy import build_grid, plan_grid
     from ..io.plot import plot_trajectory_png
@@ -98,8 +103,9 @@ def _write(args, reader, used_scans, used_poses, frame, total, label, traj) -> N
     kw = dict(frame=frame, scan_step=args.scan_step, beam_step=args.beam_step)
     masks = None if args.keep_dynamic else _static_masks(used_scans, used_poses, frame)
     plan = plan_grid(used_poses, used_scans, resolution=args.resolution, max_range=args.max_range, **kw)
+    clearing = {} if args.keep_dynamic else grid_options(PipelineConfig(), plan.resolution)
     grid = build_grid(used_poses, used_scans, resolution=plan.resolution, max_range=plan.max_range,
-                      hit_masks=masks, **kw)
+                      hit_masks=masks, **kw, **clearing)
     with atomic_directory(args.out, "map", inputs=(args.log, args.trajectory)) as tmp:
         write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
         plot_trajectory_png(tmp / "map.png", grid=grid, trajectories={label: traj},

@@ -69,8 +69,11 @@ class OccupancyGrid:
         return x0, x0 + w * self.resolution, y0, y0 + h * self.resolution
 
 
-def _ray_ends(poses, scans, frame, beam_step, max_range, no_return_free, hit_masks=None):
-    """Per used scan: laser origin (2,), end points (k, 2), hit flags (k,)."""
+def _ray_ends(poses, scans, frame, beam_step, max_range, no_return_free, hit_masks=None, margin=None):
+    """Per used scan: laser origin (2,), end points (k, 2), hit flags (k,) and, with ``margin`` (the change
+    rule's δ), each ray's distance before its end point beyond which its samples are clear (k,)."""
+    from .clearing import clear_distances
+
     out = []
     for n, (pose, scan) in enumerate(zip(poses, scans)):
         laser = compose(pose, from_pose2(scan.laser_offset)) if frame == "base" else np.asarray(pose, float)
@@ -81,13 +84,19 @@ def _ray_ends(poses, scans, frame, beam_step, max_range, no_return_free, hit_mas
         if hit_masks is not None and hit_masks[n] is not None:
             hit &= np.asarray(hit_masks[n], bool)[::beam_step]
         rr = np.where(valid, r, max_range if (no_return_free and max_range) else 0.0)
+        surface = valid.copy()   # the ray ends on a surface (the sample margins are measured from it)
         if max_range is not None:
             hit &= r <= max_range
+            surface &= r <= max_range
             rr = np.minimum(rr, max_range)
         use = rr > 0
         ang = a[use] + laser[2]
         ends = np.column_stack([laser[0] + rr[use] * np.cos(ang), laser[1] + rr[use] * np.sin(ang)])
-        out.append((laser[:2], ends, hit[use]))
+        clear = None
+        if margin is not None:
+            clear = np.where(surface, clear_distances(scan.ranges, scan.angles, scan.valid, margin)[::beam_step],
+                             np.inf)[use]
+        out.append((laser[:2], ends, hit[use], clear))
     return out
 
 
@@ -110,24 +119,29 @@ def _checked_masks(poses, scans, frame, resolution, scan_step, beam_step, hit_ma
 def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "base", scan_step: int = 1,
                beam_step: int = 1, max_range: float | None = None, no_return_free: bool = False,
                margin: float = 1.0, l_occ: float = L_OCC, l_free: float = L_FREE,
-               clamp: float = L_CLAMP, max_cells: int = 64_000_000, hit_masks=None) -> OccupancyGrid:
+               clamp: float = L_CLAMP, max_cells: int = 64_000_000, hit_masks=None,
+               clear_views: int = 0, clear_margin: float | None = None) -> OccupancyGrid:
     """Occupancy grid of ``scans`` seen from ``poses`` ((N, 3) x, y, θ; one per scan).
 
     ``frame='base'``: poses are robot poses and each scan's ``laser_offset`` is applied; ``'laser'``:
     poses are already laser poses. ``max_range`` clips beams (the part beyond is neither free nor a hit).
     ``hit_masks``: per scan None or a bool array over its beams; a valid beam masked False (a moving
     body's return) still clears the cells its ray crosses but marks no cell occupied.
+    ``clear_views`` > 0 turns on the change rule (:mod:`rsm_graph.io.clearing`): a cell whose last
+    (unmasked) hit is followed by at least that many scans passing clearly through it, more than
+    ``clear_margin`` metres from the surface their ray ends on, keeps only the evidence since: free.
     """
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     hit_masks = _checked_masks(poses, scans, frame, resolution, scan_step, beam_step, hit_masks)
+    if clear_views < 0 or (clear_views and not (clear_margin is not None and clear_margin >= 0)):
+        raise ValueError("build_grid: clear_views must be >= 0, and clear_margin >= 0 when it is > 0")
     rays = _ray_ends(poses[::scan_step], list(scans)[::scan_step], frame, beam_step, max_range, no_return_free,
-                     hit_masks)
+                     hit_masks, clear_margin if clear_views else None)
     if not rays:
         raise ValueError("build_grid: no scans")
-    pts = np.vstack([np.vstack([o[None, :], e]) for o, e, _h in rays])
-    lo = pts.min(axis=0) - margin
+    pts = np.vstack([np.vstack([o[None, :], e]) for o, e, _h, _c in rays])
+    lo = np.floor((pts.min(axis=0) - margin) / resolution) * resolution
     hi = pts.max(axis=0) + margin
-    lo = np.floor(lo / resolution) * resolution
     w = int(math.ceil((hi[0] - lo[0]) / resolution))
     h = int(math.ceil((hi[1] - lo[1]) / resolution))
     if w * h > max_cells:
@@ -136,34 +150,54 @@ def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "b
     L = np.zeros(h * w, dtype=np.float64)
     seen = np.zeros(h * w, dtype=bool)
     last_hit = np.full(h * w, -1, dtype=np.int64)
+    # the change rule: scans passing clearly through a cell since its last hit (-1: never hit)
+    since = np.full(h * w, -1, dtype=np.int64) if clear_views else None
     inv = 1.0 / resolution
-    for k, (o, ends, hit) in enumerate(rays):
+    for k, (o, ends, hit, clear) in enumerate(rays):
         if len(ends) == 0:
             continue
-        # in cell units, relative to the grid corner
-        oc = (o - lo) * inv
-        d = (ends - o) * inv
-        length = np.hypot(d[:, 0], d[:, 1])
-        # samples every half cell, strictly before the end point's cell: t = 0, ½, 1, … < length − ½
-        n = np.maximum(np.ceil(2.0 * length - 1.0).astype(np.int64), 0)
         occ = _linear(ends[hit], lo, inv, w)
         last_hit[occ] = k
-        total = int(n.sum())
-        if total:
-            scale = 0.5 / np.maximum(length, 1e-12)
-            ray = np.repeat(np.arange(len(n), dtype=np.int32), n)
-            t = np.arange(total, dtype=np.float32)
-            t -= np.repeat((np.cumsum(n) - n).astype(np.float32), n)
-            col = (oc[0] + t * (d[:, 0] * scale).astype(np.float32)[ray]).astype(np.int64)
-            row = (oc[1] + t * (d[:, 1] * scale).astype(np.float32)[ray]).astype(np.int64)
-            free = row * w + col
-            free = free[last_hit[free] != k]
-            # fancy assignment reads all old values before writing, so repeated cells update once
-            L[free] = np.maximum(L[free] + l_free, -clamp)
-            seen[free] = True
+        free, deep = _free_samples(o, ends, lo, inv, w, clear)
+        keep = last_hit[free] != k
+        free = free[keep]
+        # fancy assignment reads all old values before writing, so repeated cells update once
+        L[free] = np.maximum(L[free] + l_free, -clamp)
+        seen[free] = True
+        if since is not None:
+            deep = free[deep[keep]]
+            since[deep] = np.where(since[deep] >= 0, since[deep] + 1, -1)
+            since[occ] = 0
         L[occ] = np.minimum(L[occ] + l_occ, clamp)
         seen[occ] = True
+    if since is not None:
+        changed = since >= clear_views
+        L[changed] = np.minimum(L[changed], np.maximum(since[changed] * l_free, -clamp))
     return OccupancyGrid(L.reshape(h, w), seen.reshape(h, w), float(resolution), (float(lo[0]), float(lo[1])))
+
+
+def _free_samples(o, ends, lo, inv, w, clear):
+    """The cells a scan's rays cross (samples every half cell, strictly before each end point's cell:
+    t = 0, ½, 1, … < length − ½; repeated), and which samples lie farther than the ray's ``clear`` distance
+    (m) before its end point (all False without ``clear``)."""
+    oc = (o - lo) * inv                  # in cell units, relative to the grid corner
+    d = (ends - o) * inv
+    length = np.hypot(d[:, 0], d[:, 1])
+    n = np.maximum(np.ceil(2.0 * length - 1.0).astype(np.int64), 0)
+    total = int(n.sum())
+    if not total:
+        return np.zeros(0, np.int64), np.zeros(0, bool)
+    scale = 0.5 / np.maximum(length, 1e-12)
+    ray = np.repeat(np.arange(len(n), dtype=np.int32), n)
+    t = np.arange(total, dtype=np.float32)
+    t -= np.repeat((np.cumsum(n) - n).astype(np.float32), n)
+    col = (oc[0] + t * (d[:, 0] * scale).astype(np.float32)[ray]).astype(np.int64)
+    row = (oc[1] + t * (d[:, 1] * scale).astype(np.float32)[ray]).astype(np.int64)
+    if clear is None:
+        deep = np.zeros(total, bool)
+    else:
+        deep = (length[ray] - 0.5 * t) > (clear * inv)[ray]
+    return row * w + col, deep
 
 
 def _linear(xy, lo, inv, w):
@@ -206,9 +240,9 @@ def plan_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "ba
     rays = _ray_ends(poses[::scan_step], list(scans)[::scan_step], frame, beam_step, max_range, False)
     if not rays:
         return GridPlan(resolution, max_range)
-    origins = np.vstack([o[None, :] for o, _e, _h in rays])
-    ends = [e for _o, e, _h in rays]
-    starts = np.vstack([np.repeat(o[None, :], len(e), axis=0) for o, e, _h in rays])
+    origins = np.vstack([o[None, :] for o, _e, _h, _c in rays])
+    ends = [e for _o, e, _h, _c in rays]
+    starts = np.vstack([np.repeat(o[None, :], len(e), axis=0) for o, e, _h, _c in rays])
     ends = np.vstack(ends) if ends else np.zeros((0, 2))
     vec = ends - starts
     rng = np.hypot(vec[:, 0], vec[:, 1])

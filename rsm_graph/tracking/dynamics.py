@@ -43,6 +43,13 @@ class DynamicsConfig:
         help="build map.pgm (and trajectory.png's map) from the static returns: the keyframes' returns labelled "
              "dynamic by the same test mark nothing occupied, their rays still clear free space (false: every "
              "return, movers leave trails)"))
+    clear_views: int = field(default=2, metadata=dict(
+        min=0, max=1000, help="the map's change rule: a cell whose last static hit is followed by this many keyframes "
+                              "whose rays pass clearly through it (more than dynamics.clear_sigmas residual sigmas "
+                              "plus a cell diagonal from the surface they end on) is free, however long a body "
+                              "rested there before (0: accumulated log-odds alone)"))
+    clear_sigmas: float = field(default=3.0, metadata=dict(
+        min=0.0, max=100.0, help="... the margin in units of matcher.sigma (range noise and relative pose error)"))
 
 
 class OnlinePrior:
