@@ -32,6 +32,7 @@ dynamics:
   static_map: true
   clear_views: 2
   clear_sigmas: 3.0
+  clear_earlier: false
 odometry:
   sigma_xy: 0.02
   sigma_xy_per_m: 0.1

@@ -64,6 +64,21 @@ def test_body_that_rests_then_leaves_is_cleared_walls_kept():
     assert walls.sum() > 400 and (new.trinary()[walls] == 1).all()
 
 
+def test_body_that_arrives_and_stays_is_cleared_only_if_asked():
+    room = box_segments(5.0, 3.0, 10.0, 6.0)
+    cart = box_segments(5.0, 4.2, 1.2, 0.8)
+    poses = np.column_stack([np.linspace(1.0, 9.0, 30), np.full(30, 1.5), np.zeros(30)])
+    scans = [_scan(p, room if k < 10 else np.vstack([room, cart]), k) for k, p in enumerate(poses)]
+    kw = dict(frame="laser", clear_views=2, clear_margin=0.13)
+    cell = (5.0, 3.81)
+
+    def occupied(g):
+        return g.trinary()[tuple(g.world_to_cell(cell)[0])] == 1
+
+    assert occupied(build_grid(poses, scans, **kw))                      # the latest state: there
+    assert not occupied(build_grid(poses, scans, clear_earlier=True, **kw))  # not always there
+
+
 def test_wall_seen_at_grazing_incidence_is_not_thinned():
     # a long corridor (1.6 m wide): far along it every beam meets the walls at a few degrees
     walls = np.array([[-1.0, 0.0, 40.0, 0.0], [-1.0, 1.6, 40.0, 1.6]])

@@ -31,7 +31,7 @@ def clear_margin(resolution: float, sigma: float, sigmas: float) -> float:
 def grid_options(config, resolution: float) -> dict:
     """build_grid's change-rule arguments for a PipelineConfig at ``resolution`` (m per cell)."""
     d = config.dynamics
-    return dict(clear_views=d.clear_views,
+    return dict(clear_views=d.clear_views, clear_earlier=d.clear_earlier,
                 clear_margin=clear_margin(resolution, config.matcher.sigma, d.clear_sigmas))
 
 

@@ -120,7 +120,7 @@ def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "b
                beam_step: int = 1, max_range: float | None = None, no_return_free: bool = False,
                margin: float = 1.0, l_occ: float = L_OCC, l_free: float = L_FREE,
                clamp: float = L_CLAMP, max_cells: int = 64_000_000, hit_masks=None,
-               clear_views: int = 0, clear_margin: float | None = None) -> OccupancyGrid:
+               clear_views: int = 0, clear_margin: float | None = None, clear_earlier: bool = False) -> OccupancyGrid:
     """Occupancy grid of ``scans`` seen from ``poses`` ((N, 3) x, y, θ; one per scan).
 
     ``frame='base'``: poses are robot poses and each scan's ``laser_offset`` is applied; ``'laser'``:
@@ -130,6 +130,8 @@ def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "b
     ``clear_views`` > 0 turns on the change rule (:mod:`rsm_graph.io.clearing`): a cell whose last
     (unmasked) hit is followed by at least that many scans passing clearly through it, more than
     ``clear_margin`` metres from the surface their ray ends on, keeps only the evidence since: free.
+    ``clear_earlier``: so is a cell whose first hit is preceded by that many such scans (a body that
+    arrived and stayed: the map then shows what was always there, not the latest state).
     """
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     hit_masks = _checked_masks(poses, scans, frame, resolution, scan_step, beam_step, hit_masks)
@@ -139,19 +141,13 @@ def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "b
                      hit_masks, clear_margin if clear_views else None)
     if not rays:
         raise ValueError("build_grid: no scans")
-    pts = np.vstack([np.vstack([o[None, :], e]) for o, e, _h, _c in rays])
-    lo = np.floor((pts.min(axis=0) - margin) / resolution) * resolution
-    hi = pts.max(axis=0) + margin
-    w = int(math.ceil((hi[0] - lo[0]) / resolution))
-    h = int(math.ceil((hi[1] - lo[1]) / resolution))
-    if w * h > max_cells:
-        raise ValueError(f"build_grid: a {w}x{h} grid at {resolution} m exceeds {max_cells} cells; use a coarser "
-                         "resolution or max_range")
+    lo, h, w = _frame(rays, resolution, margin, max_cells)
     L = np.zeros(h * w, dtype=np.float64)
     seen = np.zeros(h * w, dtype=bool)
     last_hit = np.full(h * w, -1, dtype=np.int64)
     # the change rule: scans passing clearly through a cell since its last hit (-1: never hit)
     since = np.full(h * w, -1, dtype=np.int64) if clear_views else None
+    before = np.zeros(h * w, dtype=np.int64) if clear_views and clear_earlier else None
     inv = 1.0 / resolution
     for k, (o, ends, hit, clear) in enumerate(rays):
         if len(ends) == 0:
@@ -166,14 +162,30 @@ def build_grid(poses, scans: Sequence, resolution: float = 0.05, frame: str = "b
         seen[free] = True
         if since is not None:
             deep = free[deep[keep]]
+            if before is not None:
+                before[deep] += (since[deep] < 0)
             since[deep] = np.where(since[deep] >= 0, since[deep] + 1, -1)
             since[occ] = 0
         L[occ] = np.minimum(L[occ] + l_occ, clamp)
         seen[occ] = True
     if since is not None:
-        changed = since >= clear_views
-        L[changed] = np.minimum(L[changed], np.maximum(since[changed] * l_free, -clamp))
+        evidence = since if before is None else np.where(since >= 0, np.maximum(since, before), -1)
+        changed = evidence >= clear_views
+        L[changed] = np.minimum(L[changed], np.maximum(evidence[changed] * l_free, -clamp))
     return OccupancyGrid(L.reshape(h, w), seen.reshape(h, w), float(resolution), (float(lo[0]), float(lo[1])))
+
+
+def _frame(rays, resolution, margin, max_cells):
+    """The grid's lower-left corner (on the cell lattice), height and width around every ray."""
+    pts = np.vstack([np.vstack([o[None, :], e]) for o, e, _h, _c in rays])
+    lo = np.floor((pts.min(axis=0) - margin) / resolution) * resolution
+    hi = pts.max(axis=0) + margin
+    w = int(math.ceil((hi[0] - lo[0]) / resolution))
+    h = int(math.ceil((hi[1] - lo[1]) / resolution))
+    if w * h > max_cells:
+        raise ValueError(f"build_grid: a {w}x{h} grid at {resolution} m exceeds {max_cells} cells; use a coarser "
+                         "resolution or max_range")
+    return lo, h, w
 
 
 def _free_samples(o, ends, lo, inv, w, clear):

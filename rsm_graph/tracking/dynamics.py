@@ -50,6 +50,9 @@ class DynamicsConfig:
                               "rested there before (0: accumulated log-odds alone)"))
     clear_sigmas: float = field(default=3.0, metadata=dict(
         min=0.0, max=100.0, help="... the margin in units of matcher.sigma (range noise and relative pose error)"))
+    clear_earlier: bool = field(default=False, metadata=dict(
+        help="... also free a cell whose first static hit is preceded by that many clear keyframes (a body that "
+             "arrived and stayed: the map shows what was always there rather than the latest state)"))
 
 
 class OnlinePrior:
