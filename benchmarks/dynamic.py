@@ -25,11 +25,16 @@ For every case and configuration variant, in the same run:
   simulator's mover beams, do not show occupied either (trails of moving bodies, misplaced cells);
 * ATE rmse (after SE(2) alignment) of the run and of the wheel odometry.
 
+In the first 60 s of the warehouse no body at rest leaves while the robot can see its place (the pallets
+are moved at 120-150 s, the standing group leaves at 120 s), so there the ghosts are nearly all bodies at
+rest and only the whole routes show what the change rule clears.
+
 Variants (``--variants``): ``default``; ``prior`` (dynamics.prior_weights: the online persistence prior in
 the matcher); ``em`` (matcher.kernel: em); ``trim`` (matcher.keep_ratio: 0.8).
 
     .venv/bin/python benchmarks/dynamic.py                    # 60 s of each route, every variant
-    .venv/bin/python benchmarks/dynamic.py --duration 0       # the whole routes
+    .venv/bin/python benchmarks/dynamic.py --duration 0       # the whole routes (pallets moved, the
+                                                              # forklift and the standing group leave)
     .venv/bin/python benchmarks/dynamic.py --variants default --seeds 1,2 --json out.json
 """
 from __future__ import annotations
