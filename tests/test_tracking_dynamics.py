@@ -183,3 +183,36 @@ def test_the_run_map_leaves_movers_out_by_default(tmp_path):
     occupied = [int(np.count_nonzero(read_pgm(write_outputs(r, tmp_path / name) / "map.pgm") == 0))
                 for r, name in ((default, "static"), (every, "all"))]
     assert occupied[0] < occupied[1]
+
+
+def test_labels_are_the_filters_verdict_scan_by_scan():
+    # label_scans gathers the evidence witness by witness; the definition is per labelled scan: a
+    # one-scan PersistenceFilter of each neighbour k ± j·stride evaluates the scan's points, hits and
+    # misses add up. Poses from noisy odometry, so that both hits and misses occur; a subset of scans
+    # (the map's keyframes) and the log's ends (fewer neighbours) included
+    from rsm_graph.frontend.persistence import PersistenceFilter, log_likelihood_ratio
+
+    world = _room(movers=[{"kind": "person", "path": [[5, 5.5], [5, 0.5]], "speed": 1.2}])
+    log = generate(world, replace(SimConfig(), duration=4.0), seed=3)
+    scans = to_scans(log)
+    rng = np.random.default_rng(0)
+    poses = log.laser_truth() + rng.normal(0.0, [0.03, 0.03, 0.01], (len(scans), 3))
+    cfg, window, stride = PersistenceConfig(), 4, 3
+    only = list(range(0, len(scans), 2))
+    got = label_scans(scans, poses, cfg, window, stride, only=only)
+    dynamic = 0
+    for k, flags in zip(only, got):
+        pts = scans[k].points()
+        hits, misses = np.zeros(len(pts), int), np.zeros(len(pts), int)
+        for j in range(1, window + 1):
+            for o in (k - j * stride, k + j * stride):
+                if 0 <= o < len(scans):
+                    f = PersistenceFilter(replace(cfg, window=1))
+                    f.add(scans[o].points(), poses[o])
+                    r = f.evaluate(pts, poses[k])
+                    hits, misses = hits + r.hits, misses + r.misses
+        want = np.zeros(len(scans[k].ranges), bool)
+        want[np.flatnonzero(scans[k].valid)] = log_likelihood_ratio(hits, misses, cfg.p_static, cfg.p_dynamic) < cfg.tau
+        assert np.array_equal(flags, want), k
+        dynamic += int(want.sum())
+    assert dynamic > 50 and len(got) == len(only)

@@ -71,6 +71,9 @@ def _testimony(prev: _Stored, q: np.ndarray, cfg: PersistenceConfig):
     """
     dist, _ = prev.tree.query(q, k=1, distance_upper_bound=cfg.radius)
     hit = np.isfinite(dist)
+    miss = np.zeros(len(q), dtype=bool)
+    rest = np.flatnonzero(~hit)   # a re-observed point is no miss: only the others need the beam test
+    q = q[rest]
     b = np.arctan2(q[:, 1], q[:, 0])
     r = np.hypot(q[:, 0], q[:, 1])
     n = len(prev.bearing)
@@ -79,8 +82,19 @@ def _testimony(prev: _Stored, q: np.ndarray, cfg: PersistenceConfig):
     close = ((np.abs(se2.wrap_angle(b - prev.bearing[left])) <= cfg.beam_tolerance)
              & (np.abs(se2.wrap_angle(prev.bearing[right] - b)) <= cfg.beam_tolerance))
     beyond = np.minimum(prev.range[left], prev.range[right]) > r + cfg.radius
-    miss = ~hit & close & beyond
+    miss[rest] = close & beyond
     return hit, miss
+
+
+def witness_counts(witness_points, witness_pose, points, poses, config: PersistenceConfig):
+    """(hit, miss) booleans of ``points`` (N, 2) of other scans, each point in its own scan's frame with that
+    scan's pose in ``poses`` (N, 3) world_T_laser, testified by the one scan ``witness_points`` taken at
+    ``witness_pose``: the test :meth:`PersistenceFilter.evaluate` applies to each stored scan, here for the
+    points of many scans at once (the labels of :func:`rsm_graph.tracking.dynamics.label_scans` ask every
+    scan about the points of all the keyframes near it), with the same arithmetic point by point."""
+    prev = _store(np.asarray(witness_points, dtype=float), se2.from_pose2(witness_pose))
+    q = se2.transform_points(se2.between(prev.pose, np.asarray(poses, dtype=float)), points)
+    return _testimony(prev, q, config)
 
 
 class PersistenceFilter:

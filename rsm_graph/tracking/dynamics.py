@@ -19,7 +19,7 @@ are written per beam to ``labels.npz`` (:mod:`rsm_graph.io.labels`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -72,41 +72,61 @@ def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5, on
     radius, p_s, p_d, tau, beam tolerance; its own window is not used: ``window`` scans are compared on
     each side). Invalid beams (no return) are False. ``only``: label just these scan indices (the map's
     keyframes), still against all their neighbours; the list then holds one array per index given.
+
+    The evidence is gathered witness by witness: each scan that neighbours some labelled scans testifies
+    about all their points in one go (one k-d tree query), and every labelled point adds up its hits and
+    misses, integers, whatever the order.
     """
-    from ..frontend.persistence import PersistenceFilter, log_likelihood_ratio
+    from ..frontend.persistence import log_likelihood_ratio
 
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     scans = list(scans)
     if len(poses) != len(scans):
         raise ValueError(f"label_scans: {len(poses)} poses for {len(scans)} scans")
     n = len(scans)
-    todo = range(n) if only is None else [int(k) for k in only]
+    todo = list(range(n)) if only is None else [int(k) for k in only]
     needed = sorted({o for k in todo for j in range(-window, window + 1) for o in [k + j * stride] if 0 <= o < n})
     points = {k: np.asarray(scans[k].points(), dtype=float) for k in needed}
-    one = replace(persistence, window=1)
-    filters = {}
-    for k in needed:
-        f = PersistenceFilter(one)
-        f.add(points[k], poses[k])
-        filters[k] = f
+    hits = [np.zeros(len(points[k]), dtype=int) for k in todo]
+    misses = [np.zeros(len(points[k]), dtype=int) for k in todo]
+    for other, asked in _witnesses(todo, points, n, window, stride).items():
+        _testify(points, poses, other, asked, todo, hits, misses, persistence)
     out = []
-    for k in todo:
-        scan = scans[k]
-        pts = points[k]
-        flags = np.zeros(len(scan.ranges), dtype=bool)
-        if len(pts):
-            hits = np.zeros(len(pts), dtype=int)
-            misses = np.zeros(len(pts), dtype=int)
-            for j in range(1, window + 1):
-                for other in (k - j * stride, k + j * stride):
-                    if 0 <= other < n and len(filters[other]):
-                        r = filters[other].evaluate(pts, poses[k])
-                        hits += r.hits
-                        misses += r.misses
-            llr = log_likelihood_ratio(hits, misses, persistence.p_static, persistence.p_dynamic)
-            flags[np.flatnonzero(scan.valid)] = llr < persistence.tau
+    for t, k in enumerate(todo):
+        flags = np.zeros(len(scans[k].ranges), dtype=bool)
+        if len(points[k]):
+            llr = log_likelihood_ratio(hits[t], misses[t], persistence.p_static, persistence.p_dynamic)
+            flags[np.flatnonzero(scans[k].valid)] = llr < persistence.tau
         out.append(flags)
     return out
+
+
+def _witnesses(todo, points, n, window, stride) -> dict:
+    """Witness scan → positions in ``todo`` of the scans it testifies about (those with points)."""
+    asked: dict = {}
+    for t, k in enumerate(todo):
+        if not len(points[k]):
+            continue
+        for j in range(1, window + 1):
+            for other in (k - j * stride, k + j * stride):
+                if 0 <= other < n and len(points[other]):
+                    asked.setdefault(other, []).append(t)
+    return asked
+
+
+def _testify(points, poses, other, asked, todo, hits, misses, persistence) -> None:
+    """Scan ``other``'s testimony about the points of the scans ``todo[t]`` for t in ``asked``, added in place."""
+    from ..frontend.persistence import witness_counts
+
+    ks = [todo[t] for t in asked]
+    sizes = [len(points[k]) for k in ks]
+    per_point = np.repeat(poses[ks], sizes, axis=0)
+    h, m = witness_counts(points[other], poses[other], np.concatenate([points[k] for k in ks]), per_point,
+                          persistence)
+    at = np.cumsum([0] + sizes)
+    for t, a, b in zip(asked, at[:-1], at[1:]):
+        hits[t] += h[a:b]
+        misses[t] += m[a:b]
 
 
 def counts(scans, labels) -> dict:
