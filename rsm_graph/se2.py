@@ -19,6 +19,9 @@ _TWO_PI = 2.0 * np.pi
 
 def wrap_angle(a):
     """Wrap angles to (-π, π]."""
+    if isinstance(a, (float, np.floating)):   # one angle: Python's float % is NumPy's remainder, bit for bit
+        w = (float(a) + math.pi) % _TWO_PI - math.pi
+        return math.pi if w == -math.pi else w
     a = np.asarray(a, dtype=float)
     w = np.remainder(a + np.pi, _TWO_PI) - np.pi
     return np.where(w == -np.pi, np.pi, w) if w.ndim else (np.pi if w == -np.pi else float(w))
@@ -33,6 +36,9 @@ def compose(a, b) -> np.ndarray:
     """a ∘ b for poses (3,) or (N, 3) (broadcast)."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
+    if a.shape == b.shape == (3,):   # one pose each: the same arithmetic on scalars, without the stack
+        c, s = np.cos(a[2]), np.sin(a[2])
+        return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2])])
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
     y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
@@ -42,6 +48,9 @@ def compose(a, b) -> np.ndarray:
 
 def inverse(a) -> np.ndarray:
     a = np.asarray(a, dtype=float)
+    if a.shape == (3,):
+        c, s = np.cos(a[2]), np.sin(a[2])
+        return np.array([-(c * a[0] + s * a[1]), -(-s * a[0] + c * a[1]), wrap_angle(-a[2])])
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = -(c * a[..., 0] + s * a[..., 1])
     y = -(-s * a[..., 0] + c * a[..., 1])

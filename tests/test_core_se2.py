@@ -81,3 +81,22 @@ def test_single_pose_fast_paths_match_the_vectorised_ones():
             np.testing.assert_allclose(se2.interpolate_one(a, b, alpha), se2.interpolate(a, b, alpha), atol=1e-9)
     np.testing.assert_allclose(se2.retract_one([1.0, 2.0, 0.5], [0.1, 0.0, 1e-12]),
                                se2.compose([1.0, 2.0, 0.5], [0.1, 0.0, 1e-12]), atol=1e-12)
+
+
+def test_single_pose_paths_equal_the_stacked_arithmetic_bit_for_bit():
+    # compose / inverse / between / wrap_angle take a shortcut for one pose or one angle; a row of a stack
+    # goes through the vectorised code, and both must give the same bits (the pipeline's outputs do
+    # not depend on which path a pose took), also at the wrap-around ±π
+    rng = np.random.default_rng(7)
+    a = rng.normal(0.0, [5.0, 5.0, 3.0], (400, 3))
+    b = rng.normal(0.0, [5.0, 5.0, 3.0], (400, 3))
+    a[:50, 2], b[:50, 2] = np.pi, 0.0
+    b[50:100, 2] = -a[50:100, 2] - np.pi
+    stacked = (se2.compose(a, b), se2.between(a, b), se2.inverse(a), se2.wrap_angle(a[:, 2] + b[:, 2]))
+    for n in range(len(a)):
+        assert np.array_equal(se2.compose(a[n], b[n]), stacked[0][n])
+        assert np.array_equal(se2.between(a[n], b[n]), stacked[1][n])
+        assert np.array_equal(se2.inverse(a[n]), stacked[2][n])
+        w = se2.wrap_angle(a[n, 2] + b[n, 2])
+        assert w == stacked[3][n] and -np.pi < w <= np.pi
+    assert se2.wrap_angle(-np.pi) == np.pi and se2.wrap_angle(3 * np.pi) == np.pi

@@ -318,8 +318,11 @@ def match_scans(source, target, initial_guess=None, config: MatchConfig | None =
             # the same search scored on the evenly spaced source, the measure _best judges by: the two
             # disagree where dense close-range returns (a cart, a near wall) dominate the beam count
             starts += _search(src[keep], tgt, guess, cfg)[:_N_CANDIDATES]
-        for start in starts:
-            runs.append(_refine(src, tgt, start, cfg, prior, True, keep))
+        for n, start in enumerate(starts):
+            # the two searches often share a winner (the same grid pose, bit for bit): its refinement
+            # would be the same computation again, with the same result
+            if not any(np.array_equal(start, s) for s in starts[:n]):
+                runs.append(_refine(src, tgt, start, cfg, prior, True, keep))
     best = _best([r for r, _ in runs], cfg, keep)
     state = next(st for r, st in runs if r is best)
     return _graduate(best, state, src, tgt, cfg, prior, keep)
