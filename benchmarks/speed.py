@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/speed.py              # the three bags, the 45-minute dense log, the curve
     .venv/bin/python benchmarks/speed.py --logs aces --minutes 0 --curve 0   # one bag only
     .venv/bin/python benchmarks/speed.py --json benchmarks/results/speed.json
+    .venv/bin/python benchmarks/speed.py --logs mit-csail --minutes 0 --curve 0 --workers 2   # + 1 vs 2 workers
 
 Every log runs twice in the same process, one after the other: "baseline" restores the earlier settings
 through config overrides (every re-optimisation a batch Levenberg–Marquardt solve of the whole graph, the map
@@ -22,6 +23,8 @@ import argparse
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -73,6 +76,34 @@ def _both(name, source, relations, base_cfg, overrides_base, overrides_new, rows
     return out
 
 
+def _workers(name, data, n, repeats):
+    """Wall time of the defaults with 1 and ``n`` workers on bag ``name``, run alternately (1, n, 1, n, …,
+    fairer on a shared machine than one block after the other), and whether the outputs are the same."""
+    import hashlib
+    import statistics
+
+    from rsm_graph.config import load_config
+    from rsm_graph.pipeline import run_pipeline
+
+    walls, digests = {1: [], n: []}, {1: set(), n: set()}
+    for _ in range(repeats):
+        for w in (1, n):
+            cfg = load_config(REPO / "configs" / f"{name}.yaml", {"workers": w})
+            t0 = time.perf_counter()
+            res = run_pipeline(data / name / f"{name}.orig.bag", cfg, progress=False)
+            walls[w].append(time.perf_counter() - t0)
+            h = hashlib.sha256(np.ascontiguousarray(res.poses).tobytes())
+            for m in res.keyframe_labels or ():
+                h.update(np.ascontiguousarray(m).tobytes())
+            digests[w].add(h.hexdigest())
+            print(f"{name:14s} workers {w}: wall {walls[w][-1]:7.1f} s", flush=True)
+    med = {w: statistics.median(v) for w, v in walls.items()}
+    same = len(digests[1] | digests[n]) == 1
+    print(f"{name:14s} {n} workers: {med[1] / med[n]:.2f}x the wall speed of 1 (medians {med[1]:.1f} / {med[n]:.1f} s, "
+          f"{repeats} pairs); poses and map labels {'identical' if same else 'DIFFER'}", flush=True)
+    return dict(workers=n, wall_s={str(w): v for w, v in walls.items()}, speedup=med[1] / med[n], identical=same)
+
+
 def _sim(minutes: float):
     """(scans factory, relations) of a ``minutes`` dense log; the scans are built once per call."""
     from dense_floor import dense_log
@@ -90,6 +121,9 @@ def main(argv=None) -> int:
     ap.add_argument("--logs", default="aces,fr079,mit-csail", help="Freiburg bags (empty: none)")
     ap.add_argument("--minutes", type=float, default=45.0, help="the dense simulated log's length (0: none)")
     ap.add_argument("--curve", default="10,20,40,80", help="dense log lengths (minutes) of the cost curve (0: none)")
+    ap.add_argument("--workers", type=int, default=0, metavar="N",
+                    help="also time the first bag with 1 and N workers, alternately (0: not)")
+    ap.add_argument("--repeats", type=int, default=2, help="... this many pairs; the medians are compared")
     ap.add_argument("--json", metavar="PATH", help="also write every row to PATH")
     args = ap.parse_args(argv)
     from rsm_graph.io.relations import read_relations
@@ -113,6 +147,9 @@ def main(argv=None) -> int:
         print(f"{name:14s} {'':8s} new {out['new']['x_real']:.1f}x real time on one core "
               f"(bar {BAR_REAL_TIME:g}x: {'met' if ok else 'NOT met'})")
         results["bags"][name] = out
+        save(results)
+    if args.workers > 1 and logs:
+        results["workers"] = _workers(logs[0], data, args.workers, args.repeats)
         save(results)
     default = REPO / "configs" / "default.yaml"
     if minutes > 0:

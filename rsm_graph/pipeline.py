@@ -96,8 +96,8 @@ def _run(scans, tracker, closer, config, progress, source, timings, t_start) -> 
     poses = tracker.scan_poses(solution.poses)
     timings.add("poses", t0)
     kfs = tracker.keyframes
-    labels, map_labels = _labels(config, kept, poses, [kf.scan_index for kf in kfs], timings) if labelling \
-        else (None, None)
+    labels, map_labels = _labels(config, kept, poses, [kf.scan_index for kf in kfs], timings, closer.pool.calls) \
+        if labelling else (None, None)
     t0 = now()
     marginals, note = _marginals(tracker.graph, solution.poses)
     covariances = None if marginals is None else marginals.covariances("world")
@@ -129,16 +129,17 @@ def _map_labelled(config) -> bool:
     return config.dynamics.static_map and (config.output.map or config.output.png)
 
 
-def _labels(config, scans, poses, keyframe_scans, timings):
-    """(labels of every scan or None, labels of the keyframes for the static map or None), timed."""
+def _labels(config, scans, poses, keyframe_scans, timings, calls=None):
+    """(labels of every scan or None, labels of the keyframes for the static map or None), timed;
+    ``calls`` shares the work with the loop closer's helper processes (the same labels)."""
     t0 = now()
     d, persistence = config.dynamics, config.matcher.persistence
     labels = map_labels = None
     if d.labels:
-        labels = tuple(label_scans(scans, poses, persistence, d.window, d.stride))
+        labels = tuple(label_scans(scans, poses, persistence, d.window, d.stride, calls=calls))
     if _map_labelled(config):
         map_labels = tuple(labels[i] for i in keyframe_scans) if labels is not None else \
-            tuple(label_scans(scans, poses, persistence, d.window, d.stride, only=keyframe_scans))
+            tuple(label_scans(scans, poses, persistence, d.window, d.stride, only=keyframe_scans, calls=calls))
     timings.add("labels", t0)
     return labels, map_labels
 

@@ -90,6 +90,11 @@ def exp(xi) -> np.ndarray:
 def log(pose) -> np.ndarray:
     """Inverse of :func:`exp` (GTSAM's ``Pose2.Logmap``)."""
     p = np.asarray(pose, dtype=float)
+    if p.shape == (3,):   # one pose: the same arithmetic on scalars
+        x, y, w = p[0], p[1], wrap_angle(p[2])
+        half = w / 2.0
+        a = 1.0 - w * w / 12.0 if abs(w) < 1e-9 else half * np.cos(half) / np.sin(half)
+        return np.array([a * x + half * y, -half * x + a * y, w])
     x, y, w = p[..., 0], p[..., 1], wrap_angle(p[..., 2])
     small = np.abs(w) < 1e-9
     w_safe = np.where(small, 1.0, w)

@@ -84,7 +84,7 @@ def test_single_pose_fast_paths_match_the_vectorised_ones():
 
 
 def test_single_pose_paths_equal_the_stacked_arithmetic_bit_for_bit():
-    # compose / inverse / between / wrap_angle take a shortcut for one pose or one angle; a row of a stack
+    # compose / inverse / between / log / wrap_angle take a shortcut for one pose or one angle; a row of a stack
     # goes through the vectorised code, and both must give the same bits (the pipeline's outputs do
     # not depend on which path a pose took), also at the wrap-around ±π
     rng = np.random.default_rng(7)
@@ -92,11 +92,14 @@ def test_single_pose_paths_equal_the_stacked_arithmetic_bit_for_bit():
     b = rng.normal(0.0, [5.0, 5.0, 3.0], (400, 3))
     a[:50, 2], b[:50, 2] = np.pi, 0.0
     b[50:100, 2] = -a[50:100, 2] - np.pi
-    stacked = (se2.compose(a, b), se2.between(a, b), se2.inverse(a), se2.wrap_angle(a[:, 2] + b[:, 2]))
+    a[100:110, 2] = rng.normal(0.0, 1e-10, 10)   # log's small-angle branch
+    stacked = (se2.compose(a, b), se2.between(a, b), se2.inverse(a), se2.wrap_angle(a[:, 2] + b[:, 2]),
+               se2.log(a))
     for n in range(len(a)):
         assert np.array_equal(se2.compose(a[n], b[n]), stacked[0][n])
         assert np.array_equal(se2.between(a[n], b[n]), stacked[1][n])
         assert np.array_equal(se2.inverse(a[n]), stacked[2][n])
+        assert np.array_equal(se2.log(a[n]), stacked[4][n])
         w = se2.wrap_angle(a[n, 2] + b[n, 2])
         assert w == stacked[3][n] and -np.pi < w <= np.pi
     assert se2.wrap_angle(-np.pi) == np.pi and se2.wrap_angle(3 * np.pi) == np.pi

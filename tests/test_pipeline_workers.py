@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import json
 
+import numpy as np
 import pytest
 
 from rsm_graph.cli import main as cli
@@ -31,7 +32,8 @@ def demo_start(repo_root, tmp_path_factory):
 def test_one_and_two_workers_write_the_same_outputs(demo_start, tmp_path):
     cfg = tmp_path / "cfg.yaml"
     # loops within the first lap: a shorter path before a revisit counts, searched at every keyframe
-    cfg.write_text("output:\n  map: false\n  png: false\nloop_closure:\n  min_travel: 5.0\n  every: 1\n")
+    # the map and every scan's labels too: their persistence test is shared with the helpers
+    cfg.write_text("output:\n  png: false\ndynamics:\n  labels: true\nloop_closure:\n  min_travel: 5.0\n  every: 1\n")
     outs = {}
     for w in (1, 2):
         outs[w] = tmp_path / f"w{w}"
@@ -39,7 +41,7 @@ def test_one_and_two_workers_write_the_same_outputs(demo_start, tmp_path):
                     "--workers", str(w)]) == 0
     files = sorted(p.name for p in outs[1].iterdir())
     assert files == sorted(p.name for p in outs[2].iterdir())
-    assert {"trajectory.tum", "keyframes.tum", "graph.g2o", "report.json"} <= set(files)
+    assert {"trajectory.tum", "keyframes.tum", "graph.g2o", "report.json", "map.pgm", "labels.npz"} <= set(files)
     for name in files:
         if name != "report.json":
             assert (outs[1] / name).read_bytes() == (outs[2] / name).read_bytes(), name
@@ -67,3 +69,22 @@ def test_read_ahead_keeps_the_order_and_raises_the_readers_error_in_place():
             got.append(x)
     assert got == list(range(200))
     assert list(prefetch(iter(range(5)))) == [0, 1, 2, 3, 4]
+
+
+def test_pool_calls_give_the_results_in_order_and_the_same_labels(repo_root):
+    from rsm_graph.backend.loop_workers import MatchPool
+    from rsm_graph.frontend.config import PersistenceConfig
+    from rsm_graph.io.scans import read_scans
+    from rsm_graph.tracking.dynamics import label_scans
+
+    pool = MatchPool(2)
+    try:
+        assert pool.calls([(divmod, (7, 2)), (divmod, (9, 4)), (pow, (2, 5))]) == [(3, 1), (2, 1), 32]
+        scans = [s for _, s in zip(range(120), read_scans(repo_root / "data" / "demo.clf.gz"))]
+        poses = np.array([s.laser_odom() for s in scans])
+        one = label_scans(scans, poses, PersistenceConfig(), 4, 3, only=range(0, 120, 2))
+        two = label_scans(scans, poses, PersistenceConfig(), 4, 3, only=range(0, 120, 2), calls=pool.calls)
+        assert len(one) == len(two) == 60 and all(np.array_equal(a, b) for a, b in zip(one, two))
+        assert sum(int(a.sum()) for a in one) > 0
+    finally:
+        pool.close()

@@ -7,7 +7,7 @@ matcher's settings. Each worker prepares a target once per estimate (an *epoch*:
 a new one when an optimisation moves the keyframes) and keeps it with the grids of its searches, so the
 next search at the same place reuses them. Results go back to the loop closer, which judges them in
 candidate order exactly as it judges matches made in-process: the output does not depend on the number
-of workers.
+of workers. After the last scan the same helpers take part of the map's persistence labels (:meth:`MatchPool.calls`).
 """
 from __future__ import annotations
 
@@ -79,7 +79,7 @@ def _serve(conn) -> None:
         if job is None:
             return
         try:
-            conn.send((True, cache.run(job)))
+            conn.send((True, job[0](*job[1]) if isinstance(job, tuple) else cache.run(job)))
         except Exception as exc:  # returned to the loop closer, raised there
             conn.send((False, exc))
 
@@ -141,6 +141,21 @@ class MatchPool:
                 raise failed
             for n, _ in batch:
                 yield out[n]
+
+    def calls(self, jobs: list) -> list:
+        """Results of ``jobs``, (function, args) pairs of module-level functions, in order: the first runs
+        here, the next ones in the helpers (one each), the rest here."""
+        if self.workers > 1 and len(jobs) > 1 and not self._procs:
+            self._start()
+        sent = list(zip(self._conns, jobs[1:]))
+        for conn, job in sent:
+            conn.send(job)
+        out = [fn(*args) for fn, args in [jobs[0], *jobs[1 + len(sent):]]]
+        replies = [conn.recv() for conn, _ in sent]   # every reply is read, so the pipes stay in step
+        for ok, value in replies:
+            if not ok:
+                raise value
+        return out[:1] + [value for _, value in replies] + out[1:]
 
     def _here(self, job, points_of):
         pts = None if self.local.has(job.token) else points_of(job.token)

@@ -65,7 +65,8 @@ class OnlinePrior:
             self.filter.add(points, world_pose)
 
 
-def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5, only=None) -> list[np.ndarray]:
+def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5, only=None,
+                calls=None) -> list[np.ndarray]:
     """Per scan, a bool array over its beams: True where the valid beam's return is dynamic.
 
     ``poses`` (N, 3) are world_T_laser of the scans; ``persistence`` is a PersistenceConfig (the test's
@@ -75,7 +76,9 @@ def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5, on
 
     The evidence is gathered witness by witness: each scan that neighbours some labelled scans testifies
     about all their points in one go (one k-d tree query), and every labelled point adds up its hits and
-    misses, integers, whatever the order.
+    misses, integers, whatever the order. ``calls``: runs a list of (function, args) side by side and
+    returns their results in order (e.g. :meth:`~rsm_graph.backend.loop_workers.MatchPool.calls`); the
+    witnesses are then split between them, with the same labels.
     """
     from ..frontend.persistence import log_likelihood_ratio
 
@@ -87,10 +90,22 @@ def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5, on
     todo = list(range(n)) if only is None else [int(k) for k in only]
     needed = sorted({o for k in todo for j in range(-window, window + 1) for o in [k + j * stride] if 0 <= o < n})
     points = {k: np.asarray(scans[k].points(), dtype=float) for k in needed}
+    asked = list(_witnesses(todo, points, n, window, stride).items())
+    items = [(other, [todo[t] for t in ts]) for other, ts in asked]
+    parts = _split(items, points, 1 if calls is None else 2)
+    if len(parts) > 1:
+        jobs = [(testimonies, ({k: points[k] for o, ks in part for k in (o, *ks)}, poses, part, persistence))
+                for part in parts]
+        said = [x for res in calls(jobs) for x in res]
+    else:
+        said = testimonies(points, poses, items, persistence)
     hits = [np.zeros(len(points[k]), dtype=int) for k in todo]
     misses = [np.zeros(len(points[k]), dtype=int) for k in todo]
-    for other, asked in _witnesses(todo, points, n, window, stride).items():
-        _testify(points, poses, other, asked, todo, hits, misses, persistence)
+    for (_, ts), (_, ks), (h, m) in zip(asked, items, said):
+        at = np.cumsum([0] + [len(points[k]) for k in ks])
+        for t, a, b in zip(ts, at[:-1], at[1:]):
+            hits[t] += h[a:b]
+            misses[t] += m[a:b]
     out = []
     for t, k in enumerate(todo):
         flags = np.zeros(len(scans[k].ranges), dtype=bool)
@@ -114,19 +129,27 @@ def _witnesses(todo, points, n, window, stride) -> dict:
     return asked
 
 
-def _testify(points, poses, other, asked, todo, hits, misses, persistence) -> None:
-    """Scan ``other``'s testimony about the points of the scans ``todo[t]`` for t in ``asked``, added in place."""
+def _split(items, points, parts: int) -> list:
+    """``items`` cut into ``parts`` consecutive pieces of about the same number of points asked about."""
+    if parts < 2 or len(items) < 2:
+        return [items]
+    size = np.cumsum([sum(len(points[k]) for k in ks) for _, ks in items])
+    cut = int(np.clip(np.searchsorted(size, size[-1] / 2.0), 1, len(items) - 1))
+    return [items[:cut], items[cut:]]
+
+
+def testimonies(points, poses, items, persistence) -> list:
+    """Per (witness scan, [scans asked about]) of ``items``, the witness's (hit, miss) booleans over the
+    asked scans' points, concatenated in their order; ``points`` maps scan index → laser-frame points,
+    ``poses`` are every scan's world_T_laser."""
     from ..frontend.persistence import witness_counts
 
-    ks = [todo[t] for t in asked]
-    sizes = [len(points[k]) for k in ks]
-    per_point = np.repeat(poses[ks], sizes, axis=0)
-    h, m = witness_counts(points[other], poses[other], np.concatenate([points[k] for k in ks]), per_point,
-                          persistence)
-    at = np.cumsum([0] + sizes)
-    for t, a, b in zip(asked, at[:-1], at[1:]):
-        hits[t] += h[a:b]
-        misses[t] += m[a:b]
+    out = []
+    for other, ks in items:
+        per_point = np.repeat(poses[ks], [len(points[k]) for k in ks], axis=0)
+        out.append(witness_counts(points[other], poses[other], np.concatenate([points[k] for k in ks]),
+                                  per_point, persistence))
+    return out
 
 
 def counts(scans, labels) -> dict:
