@@ -19,7 +19,7 @@ are written per beam to ``labels.npz`` (:mod:`rsm_graph.io.labels`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -75,47 +75,90 @@ class OnlinePrior:
             self.filter.add(points, world_pose)
 
 
-def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5, only=None) -> list[np.ndarray]:
+def label_scans(scans, poses, persistence, window: int = 10, stride: int = 5, only=None,
+                calls=None) -> list[np.ndarray]:
     """Per scan, a bool array over its beams: True where the valid beam's return is dynamic.
 
     ``poses`` (N, 3) are world_T_laser of the scans; ``persistence`` is a PersistenceConfig (the test's
     radius, p_s, p_d, tau, beam tolerance; its own window is not used: ``window`` scans are compared on
     each side). Invalid beams (no return) are False. ``only``: label just these scan indices (the map's
     keyframes), still against all their neighbours; the list then holds one array per index given.
+
+    The evidence is gathered witness by witness: each scan that neighbours some labelled scans testifies
+    about all their points in one go (one k-d tree query), and every labelled point adds up its hits and
+    misses, integers, whatever the order. ``calls``: runs a list of (function, args) side by side and
+    returns their results in order (e.g. :meth:`~rsm_graph.backend.loop_workers.MatchPool.calls`); the
+    witnesses are then split between them, with the same labels.
     """
-    from ..frontend.persistence import PersistenceFilter, log_likelihood_ratio
+    from ..frontend.persistence import log_likelihood_ratio
 
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     scans = list(scans)
     if len(poses) != len(scans):
         raise ValueError(f"label_scans: {len(poses)} poses for {len(scans)} scans")
     n = len(scans)
-    todo = range(n) if only is None else [int(k) for k in only]
+    todo = list(range(n)) if only is None else [int(k) for k in only]
     needed = sorted({o for k in todo for j in range(-window, window + 1) for o in [k + j * stride] if 0 <= o < n})
     points = {k: np.asarray(scans[k].points(), dtype=float) for k in needed}
-    one = replace(persistence, window=1)
-    filters = {}
-    for k in needed:
-        f = PersistenceFilter(one)
-        f.add(points[k], poses[k])
-        filters[k] = f
+    asked = list(_witnesses(todo, points, n, window, stride).items())
+    items = [(other, [todo[t] for t in ts]) for other, ts in asked]
+    parts = _split(items, points, 1 if calls is None else 2)
+    if len(parts) > 1:
+        jobs = [(testimonies, ({k: points[k] for o, ks in part for k in (o, *ks)}, poses, part, persistence))
+                for part in parts]
+        said = [x for res in calls(jobs) for x in res]
+    else:
+        said = testimonies(points, poses, items, persistence)
+    hits = [np.zeros(len(points[k]), dtype=int) for k in todo]
+    misses = [np.zeros(len(points[k]), dtype=int) for k in todo]
+    for (_, ts), (_, ks), (h, m) in zip(asked, items, said):
+        at = np.cumsum([0] + [len(points[k]) for k in ks])
+        for t, a, b in zip(ts, at[:-1], at[1:]):
+            hits[t] += h[a:b]
+            misses[t] += m[a:b]
     out = []
-    for k in todo:
-        scan = scans[k]
-        pts = points[k]
-        flags = np.zeros(len(scan.ranges), dtype=bool)
-        if len(pts):
-            hits = np.zeros(len(pts), dtype=int)
-            misses = np.zeros(len(pts), dtype=int)
-            for j in range(1, window + 1):
-                for other in (k - j * stride, k + j * stride):
-                    if 0 <= other < n and len(filters[other]):
-                        r = filters[other].evaluate(pts, poses[k])
-                        hits += r.hits
-                        misses += r.misses
-            llr = log_likelihood_ratio(hits, misses, persistence.p_static, persistence.p_dynamic)
-            flags[np.flatnonzero(scan.valid)] = llr < persistence.tau
+    for t, k in enumerate(todo):
+        flags = np.zeros(len(scans[k].ranges), dtype=bool)
+        if len(points[k]):
+            llr = log_likelihood_ratio(hits[t], misses[t], persistence.p_static, persistence.p_dynamic)
+            flags[np.flatnonzero(scans[k].valid)] = llr < persistence.tau
         out.append(flags)
+    return out
+
+
+def _witnesses(todo, points, n, window, stride) -> dict:
+    """Witness scan → positions in ``todo`` of the scans it testifies about (those with points)."""
+    asked: dict = {}
+    for t, k in enumerate(todo):
+        if not len(points[k]):
+            continue
+        for j in range(1, window + 1):
+            for other in (k - j * stride, k + j * stride):
+                if 0 <= other < n and len(points[other]):
+                    asked.setdefault(other, []).append(t)
+    return asked
+
+
+def _split(items, points, parts: int) -> list:
+    """``items`` cut into ``parts`` consecutive pieces of about the same number of points asked about."""
+    if parts < 2 or len(items) < 2:
+        return [items]
+    size = np.cumsum([sum(len(points[k]) for k in ks) for _, ks in items])
+    cut = int(np.clip(np.searchsorted(size, size[-1] / 2.0), 1, len(items) - 1))
+    return [items[:cut], items[cut:]]
+
+
+def testimonies(points, poses, items, persistence) -> list:
+    """Per (witness scan, [scans asked about]) of ``items``, the witness's (hit, miss) booleans over the
+    asked scans' points, concatenated in their order; ``points`` maps scan index → laser-frame points,
+    ``poses`` are every scan's world_T_laser."""
+    from ..frontend.persistence import witness_counts
+
+    out = []
+    for other, ks in items:
+        per_point = np.repeat(poses[ks], [len(points[k]) for k in ks], axis=0)
+        out.append(witness_counts(points[other], poses[other], np.concatenate([points[k] for k in ks]),
+                                  per_point, persistence))
     return out
 
 
