@@ -243,7 +243,7 @@ def test_thinned_search_finds_the_walls_when_close_movers_dominate_the_beams():
         e = se2.between(pair.true_pose, match_scans(pair.source, pair.target, guess, cfg).pose_vector())
         return float(np.hypot(e[0], e[1])), float(abs(e[2]))
 
-    t, a = error(MatchConfig())
+    t, a = error(MatchConfig(search_thinned=True))
     assert t < 0.05 and a < np.deg2rad(1.0)
     t_full, a_full = error(MatchConfig(search_thinned=False))
     assert t_full > 0.2 or a_full > np.deg2rad(5.0)
