@@ -3,10 +3,11 @@
 1. **Split.** A log cut in two files at a scan stamp, run as `rsm-graph run A B`, against the whole log:
    the largest difference of any scan pose (translation, rotation). Freiburg bags (ROS1, split with
    rosbags' writer, /tf_static in both halves) and the embedded demo log (CARMEN, split between lines).
-2. **Sessions.** A simulated world's route cut at a waypoint into two sessions recorded apart: the second
-   starts where the first ended, 10 minutes later, with its odometry restarted at zero (a robot switched
-   off and on), so nothing but the scans relates the two. Run as two sessions (linked by the global
-   place search) and, as the baseline, the whole route as one session. ATE (one rigid alignment for all
+2. **Sessions.** One simulated drive over a world's route, cut where it passes a waypoint into two sessions
+   recorded apart: the second starts where the first ended, 10 minutes later, with its odometry restarted
+   at zero (a robot switched off and on), so nothing but the scans relates the two. Run as two sessions
+   (linked by the global place search) and, as the baseline, the same drive as one session (same scans,
+   same noise). ATE (one rigid alignment for all
    poses of all sessions against the ground truth) of both; the target is sessions ≤ 1.5 × single.
 
     .venv/bin/python benchmarks/sessions.py [--bags mit-csail fr079] [--worlds warehouse office] [--seeds 1]
@@ -104,20 +105,50 @@ def split_case(name: str, log: Path, tmp: Path, config=None) -> dict:
     return res
 
 
+def passing_index(truth_xy: np.ndarray, route: np.ndarray, waypoint: int, near: float = 0.5) -> int:
+    """The scan at which the robot, driving ``route`` in order, comes closest to waypoint ``waypoint``
+    (each earlier waypoint passed first, so a route that revisits a place is cut at the right pass)."""
+    at = 0
+    for w in range(1, waypoint + 1):
+        d = np.hypot(*(truth_xy[at:] - route[w]).T)
+        close = np.flatnonzero(d < near)
+        if not len(close):
+            raise SystemExit(f"the simulated robot never came within {near} m of waypoint {w}")
+        first = close[0]
+        end = first + (np.argmax(d[first:] >= near) if np.any(d[first:] >= near) else len(d) - first)
+        at += first + int(np.argmin(d[first:end]))
+    return at
+
+
+def cut_log(log, start: int, stop: int, shift: float = 0.0):
+    """Scans [start, stop) of a simulated log as a log of their own, stamps shifted by ``shift`` s."""
+    sl = slice(start, stop)
+    t0, t1 = log.stamps[start], log.stamps[stop - 1]
+    rel = log.relations
+    rel = rel[(rel[:, 0] >= t0) & (rel[:, 1] <= t1) & (rel[:, 0] <= t1) & (rel[:, 1] >= t0)].copy()
+    rel[:, :2] += shift
+    return dataclasses.replace(log, stamps=np.round(log.stamps[sl] + shift, 6), truth=log.truth[sl],
+                               odom=log.odom[sl], ranges=log.ranges[sl], on_mover=log.on_mover[sl],
+                               relations=rel)
+
+
 def session_logs(world_name: str, seed: int, cut: int, tmp: Path):
-    """(whole-route log paths, two-session log paths, ground truth per path) of one world."""
+    """(whole-route log paths, two-session log paths, ground truth per path) of one world.
+
+    One simulated drive over the world's route; the two sessions are that drive cut at the scan where it
+    passes waypoint ``cut``: the same scans, noise and route as the single session, so the ratio of their
+    ATEs measures what the split costs and nothing else. The second session is recorded apart: its stamps
+    10 minutes later and its odometry restarted at zero (a robot switched off and on), so nothing but the
+    scans relates it to the first."""
     from rsm_graph import se2
     from rsm_graph.sim.simulate import SimConfig, generate, write_log
     from rsm_graph.sim.world import load_world
 
     world = load_world(world_name)
-    route = np.asarray(world.route)
-    cfg = SimConfig()
-    whole = generate(world, cfg, seed)
-    first = generate(world, cfg, seed + 1, route=route[: cut + 1])
-    t_b = float(first.stamps[-1]) + 600.0
-    second = generate(world, dataclasses.replace(cfg, start_stamp=t_b), seed + 2, route=route[cut:])
-    # switched off and on: the second session's odometry starts at zero, in a frame of its own
+    whole = generate(world, SimConfig(), seed)
+    k = passing_index(whole.truth[:, :2], np.asarray(world.route), cut)
+    first = cut_log(whole, 0, k + 1)
+    second = cut_log(whole, k + 1, len(whole.stamps), shift=600.0)
     second = dataclasses.replace(second, odom=se2.compose(se2.inverse(second.odom[0]), second.odom))
     paths = {}
     for name, log in (("whole", whole), ("s1", first), ("s2", second)):
