@@ -41,6 +41,52 @@ def nees_parts(est, truth, cov) -> dict:
     return {"pose": nees(est, truth, cov), "position": pos, "heading": err[:, 2] ** 2 / cov[:, 2, 2]}
 
 
+def _adjoint(t) -> np.ndarray:
+    """Ad of an SE(2) pose in (x, y, θ) order: moves a body-tangent perturbation across frames."""
+    c, s = np.cos(t[2]), np.sin(t[2])
+    return np.array([[c, -s, t[1]], [s, c, -t[0]], [0.0, 0.0, 1.0]])
+
+
+def edge_consistency(graph, est, truth, submap: int, loop_submap: int) -> dict:
+    """Which edges are over- or under-confident, against the truth: per kind, the median of eᵀC⁻¹e with
+    e = Log(z⁻¹ ∘ T_i⁻¹T_j) (χ²(3): 2.37); for matches, the lag-1 correlation of consecutive errors.
+
+    A keyframe is matched against the local map of the ``submap`` keyframes before it (placed at their
+    estimates), not against the previous keyframe alone; a loop matches the local map of the new keyframe
+    against the ``loop_submap`` keyframes either side of the old one. So each
+    match's error is the new keyframe's misregistration to that map minus the previous keyframe's: about
+    twice the matcher's covariance, and −0.5 correlated with the next one, errors that do not accumulate
+    along the chain as independent edges would. "local map" re-measures each match and loop against the
+    mean true perturbation of its maps' keyframes, which takes that part out."""
+    from rsm_graph import se2
+
+    xi = se2.log(se2.between(est, truth))
+    out: dict = {}
+    for e in graph.edges:
+        i, j = e.i, e.j
+        plain = se2.log(se2.between(e.measurement, se2.between(truth[i], truth[j])))
+        if e.kind == "match":
+            tk, sk = range(max(0, j - submap), j), [j]
+        else:
+            tk, sk = range(max(0, i - loop_submap), min(j, i + loop_submap + 1)), range(max(0, j - submap + 1), j + 1)
+        ad = _adjoint(se2.between(est[j], est[i]))
+        local = se2.log(se2.between(e.measurement, se2.between(est[i], est[j])))
+        local = local - sum(ad @ _adjoint(se2.between(est[i], est[t])) @ xi[t] for t in tk) / len(tk) \
+            + sum(_adjoint(se2.between(est[j], est[s])) @ xi[s] for s in sk) / len(sk)
+        out.setdefault(e.kind, []).append((plain, local, np.linalg.cholesky(e.covariance)))
+    res = {}
+    for kind, rows in out.items():
+        w = np.array([np.linalg.solve(c, p) for p, _, c in rows])
+        wl = np.array([np.linalg.solve(c, loc) for _, loc, c in rows])
+        res[kind] = {"edges": len(rows), "nees_median": float(np.median(np.sum(w ** 2, axis=1))),
+                     "heading_nees_median": float(np.median(w[:, 2] ** 2))}
+        if kind != "odometry":
+            res[kind]["local_map_nees_median"] = float(np.median(np.sum(wl ** 2, axis=1)))
+        if kind == "match" and len(w) > 2:
+            res[kind]["lag1_correlation"] = [float(np.corrcoef(w[:-1, a], w[1:, a])[0, 1]) for a in range(3)]
+    return res
+
+
 def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
     from rsm_graph import se2
     from rsm_graph.backend.marginals import keyframe_covariances
@@ -65,7 +111,8 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
            "standardized_residual_median": {"loop": q.loop_summary.standardized_median_chi2,
                                             "match": q.match_summary.standardized_median_chi2},
            "ate_keyframes_m": float(np.sqrt(np.mean(np.sum((aligned[:, :2] - est[:, :2]) ** 2, axis=1)))),
-           "methods": {}}
+           "methods": {}, "edges": edge_consistency(res.graph, est, aligned, config.submap.keyframes,
+                                             config.loop_closure.submap_keyframes)}
     for label, cov in covs.items():
         parts = nees_parts(est[1:], aligned[1:], cov[1:])
         out["methods"][label] = {
@@ -77,6 +124,12 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
     print(f"{name:10s} keyframes {len(est):4d}, loops {out['loop_closures']:3d}, keyframe ATE "
           f"{out['ate_keyframes_m']:.3f} m; without ground truth: standardised residual χ² median loops "
           f"{q.loop_summary.standardized_median_chi2}, matches {q.match_summary.standardized_median_chi2} (χ²(3): 2.37)")
+    for kind, m in out["edges"].items():
+        print(f"  {kind:9s} edges {m['edges']:4d}: NEES of the edge against the truth median {m['nees_median']:6.2f} "
+              f"(heading {m['heading_nees_median']:.2f})"
+              + (f", against its local maps {m['local_map_nees_median']:.2f}" if "local_map_nees_median" in m else "")
+              + (f", lag-1 correlation x y θ {' '.join(f'{c:+.2f}' for c in m['lag1_correlation'])}"
+                 if "lag1_correlation" in m else ""))
     for label, m in out["methods"].items():
         print(f"  {label:28s} NEES median {m['nees_median']:8.2f} (position {m['position_nees_median']:7.2f}, "
               f"heading {m['heading_nees_median']:7.2f}), mean {m['nees_mean']:8.2f}, >χ²95 "
