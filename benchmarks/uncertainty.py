@@ -8,7 +8,10 @@ covariances give χ²(3) values: median 2.37, mean 3. The bar is a median within
 
 Printed with a baseline measured in the same run: the covariances GTSAM reports when the graph is linearised
 with the run's robust kernel (its weights at the optimum scale every edge), and the NEES of position (2 dof)
-and heading (1 dof) alone, which say which part is off.
+and heading (1 dof) alone, which say which part is off. A third row, the "local-map model", is the
+marginal of a graph in which each match and loop constrains the local maps it was matched between
+(:func:`local_map_covariances`), and per edge kind the NEES of the edges themselves against the truth
+(:func:`edge_consistency`) says which edges are over- or under-confident.
 
     .venv/bin/python benchmarks/uncertainty.py                     # demo + seeds 2, 3 (the whole route)
     .venv/bin/python benchmarks/uncertainty.py --seeds 2 --duration 60
@@ -47,6 +50,42 @@ def _adjoint(t) -> np.ndarray:
     return np.array([[c, -s, t[1]], [s, c, -t[0]], [0.0, 0.0, 1.0]])
 
 
+def _map_keys(edge, submap: int, loop_submap: int):
+    """(keyframes of the target local map, of the source local map) an edge was matched between; the
+    two end keyframes alone for odometry."""
+    i, j = edge.i, edge.j
+    if edge.kind == "match":
+        return range(max(0, j - submap), j), [j]
+    if edge.kind == "loop":
+        return range(max(0, i - loop_submap), min(j, i + loop_submap + 1)), range(max(0, j - submap + 1), j + 1)
+    return [i], [j]
+
+
+def local_map_covariances(graph, est, submap: int, loop_submap: int) -> np.ndarray:
+    """(N, 3, 3) body-frame marginals of a comparison model in which every match and loop measures its
+    source local map against its target local map: linearised, the edge's error depends on the mean
+    perturbation of each map's keyframes (moved into the end keyframe's frame), not on its two end
+    keyframes alone. Dense, gauge: the first keyframe."""
+    from rsm_graph import se2
+
+    n = len(est)
+    h = np.zeros((3 * n, 3 * n))
+    for e in graph.edges:
+        tk, sk = _map_keys(e, submap, loop_submap)
+        a = np.zeros((3, 3 * n))
+        ad = _adjoint(se2.between(est[e.j], est[e.i]))
+        for t in tk:
+            a[:, 3 * t:3 * t + 3] -= ad @ _adjoint(se2.between(est[e.i], est[t])) / len(tk)
+        for s_ in sk:
+            a[:, 3 * s_:3 * s_ + 3] += _adjoint(se2.between(est[e.j], est[s_])) / len(sk)
+        h += a.T @ e.information @ a
+    p = np.linalg.inv(h[3:, 3:])
+    cov = np.zeros((n, 3, 3))
+    for k in range(1, n):
+        cov[k] = p[3 * k - 3:3 * k, 3 * k - 3:3 * k]
+    return cov
+
+
 def edge_consistency(graph, est, truth, submap: int, loop_submap: int) -> dict:
     """Which edges are over- or under-confident, against the truth: per kind, the median of eᵀC⁻¹e with
     e = Log(z⁻¹ ∘ T_i⁻¹T_j) (χ²(3): 2.37); for matches, the lag-1 correlation of consecutive errors.
@@ -65,10 +104,7 @@ def edge_consistency(graph, est, truth, submap: int, loop_submap: int) -> dict:
     for e in graph.edges:
         i, j = e.i, e.j
         plain = se2.log(se2.between(e.measurement, se2.between(truth[i], truth[j])))
-        if e.kind == "match":
-            tk, sk = range(max(0, j - submap), j), [j]
-        else:
-            tk, sk = range(max(0, i - loop_submap), min(j, i + loop_submap + 1)), range(max(0, j - submap + 1), j + 1)
+        tk, sk = _map_keys(e, submap, loop_submap)
         ad = _adjoint(se2.between(est[j], est[i]))
         local = se2.log(se2.between(e.measurement, se2.between(est[i], est[j])))
         local = local - sum(ad @ _adjoint(se2.between(est[i], est[t])) @ xi[t] for t in tk) / len(tk) \
@@ -105,7 +141,9 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
     b = config.backend
     covs = {"gaussian (written)": keyframe_covariances(res.graph, est, frame="body"),
             f"robust-linearised ({b.kernel})": keyframe_covariances(res.graph, est, frame="body", kernel=b.kernel,
-                                                                   kernel_constant=b.kernel_constant)}
+                                                                   kernel_constant=b.kernel_constant),
+            "local-map model": local_map_covariances(res.graph, est, config.submap.keyframes,
+                                                     config.loop_closure.submap_keyframes)}
     q = res.report.quality
     out = {"log": str(log), "keyframes": len(est), "loop_closures": res.report.loop_closures.kept,
            "standardized_residual_median": {"loop": q.loop_summary.standardized_median_chi2,
