@@ -8,7 +8,10 @@ covariances give χ²(3) values: median 2.37, mean 3. The bar is a median within
 
 Printed with a baseline measured in the same run: the covariances GTSAM reports when the graph is linearised
 with the run's robust kernel (its weights at the optimum scale every edge), and the NEES of position (2 dof)
-and heading (1 dof) alone, which say which part is off.
+and heading (1 dof) alone, which say which part is off. A third row, the "local-map model", is the
+marginal of a graph in which each match and loop constrains the local maps it was matched between
+(:func:`local_map_covariances`), and per edge kind the NEES of the edges themselves against the truth
+(:func:`edge_consistency`) says which edges are over- or under-confident.
 
     .venv/bin/python benchmarks/uncertainty.py                     # demo + seeds 2, 3 (the whole route)
     .venv/bin/python benchmarks/uncertainty.py --seeds 2 --duration 60
@@ -41,6 +44,85 @@ def nees_parts(est, truth, cov) -> dict:
     return {"pose": nees(est, truth, cov), "position": pos, "heading": err[:, 2] ** 2 / cov[:, 2, 2]}
 
 
+def _adjoint(t) -> np.ndarray:
+    """Ad of an SE(2) pose in (x, y, θ) order: moves a body-tangent perturbation across frames."""
+    c, s = np.cos(t[2]), np.sin(t[2])
+    return np.array([[c, -s, t[1]], [s, c, -t[0]], [0.0, 0.0, 1.0]])
+
+
+def _map_keys(edge, submap: int, loop_submap: int):
+    """(keyframes of the target local map, of the source local map) an edge was matched between; the
+    two end keyframes alone for odometry."""
+    i, j = edge.i, edge.j
+    if edge.kind == "match":
+        return range(max(0, j - submap), j), [j]
+    if edge.kind == "loop":
+        return range(max(0, i - loop_submap), min(j, i + loop_submap + 1)), range(max(0, j - submap + 1), j + 1)
+    return [i], [j]
+
+
+def local_map_covariances(graph, est, submap: int, loop_submap: int) -> np.ndarray:
+    """(N, 3, 3) body-frame marginals of a comparison model in which every match and loop measures its
+    source local map against its target local map: linearised, the edge's error depends on the mean
+    perturbation of each map's keyframes (moved into the end keyframe's frame), not on its two end
+    keyframes alone. Dense, gauge: the first keyframe."""
+    from rsm_graph import se2
+
+    n = len(est)
+    h = np.zeros((3 * n, 3 * n))
+    for e in graph.edges:
+        tk, sk = _map_keys(e, submap, loop_submap)
+        a = np.zeros((3, 3 * n))
+        ad = _adjoint(se2.between(est[e.j], est[e.i]))
+        for t in tk:
+            a[:, 3 * t:3 * t + 3] -= ad @ _adjoint(se2.between(est[e.i], est[t])) / len(tk)
+        for s_ in sk:
+            a[:, 3 * s_:3 * s_ + 3] += _adjoint(se2.between(est[e.j], est[s_])) / len(sk)
+        h += a.T @ e.information @ a
+    p = np.linalg.inv(h[3:, 3:])
+    cov = np.zeros((n, 3, 3))
+    for k in range(1, n):
+        cov[k] = p[3 * k - 3:3 * k, 3 * k - 3:3 * k]
+    return cov
+
+
+def edge_consistency(graph, est, truth, submap: int, loop_submap: int) -> dict:
+    """Which edges are over- or under-confident, against the truth: per kind, the median of eᵀC⁻¹e with
+    e = Log(z⁻¹ ∘ T_i⁻¹T_j) (χ²(3): 2.37); for matches, the lag-1 correlation of consecutive errors.
+
+    A keyframe is matched against the local map of the ``submap`` keyframes before it (placed at their
+    estimates), not against the previous keyframe alone; a loop matches the local map of the new keyframe
+    against the ``loop_submap`` keyframes either side of the old one. So each
+    match's error is the new keyframe's misregistration to that map minus the previous keyframe's: about
+    twice the matcher's covariance, and −0.5 correlated with the next one, errors that do not accumulate
+    along the chain as independent edges would. "local map" re-measures each match and loop against the
+    mean true perturbation of its maps' keyframes, which takes that part out."""
+    from rsm_graph import se2
+
+    xi = se2.log(se2.between(est, truth))
+    out: dict = {}
+    for e in graph.edges:
+        i, j = e.i, e.j
+        plain = se2.log(se2.between(e.measurement, se2.between(truth[i], truth[j])))
+        tk, sk = _map_keys(e, submap, loop_submap)
+        ad = _adjoint(se2.between(est[j], est[i]))
+        local = se2.log(se2.between(e.measurement, se2.between(est[i], est[j])))
+        local = local - sum(ad @ _adjoint(se2.between(est[i], est[t])) @ xi[t] for t in tk) / len(tk) \
+            + sum(_adjoint(se2.between(est[j], est[s])) @ xi[s] for s in sk) / len(sk)
+        out.setdefault(e.kind, []).append((plain, local, np.linalg.cholesky(e.covariance)))
+    res = {}
+    for kind, rows in out.items():
+        w = np.array([np.linalg.solve(c, p) for p, _, c in rows])
+        wl = np.array([np.linalg.solve(c, loc) for _, loc, c in rows])
+        res[kind] = {"edges": len(rows), "nees_median": float(np.median(np.sum(w ** 2, axis=1))),
+                     "heading_nees_median": float(np.median(w[:, 2] ** 2))}
+        if kind != "odometry":
+            res[kind]["local_map_nees_median"] = float(np.median(np.sum(wl ** 2, axis=1)))
+        if kind == "match" and len(w) > 2:
+            res[kind]["lag1_correlation"] = [float(np.corrcoef(w[:-1, a], w[1:, a])[0, 1]) for a in range(3)]
+    return res
+
+
 def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
     from rsm_graph import se2
     from rsm_graph.backend.marginals import keyframe_covariances
@@ -59,13 +141,16 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
     b = config.backend
     covs = {"gaussian (written)": keyframe_covariances(res.graph, est, frame="body"),
             f"robust-linearised ({b.kernel})": keyframe_covariances(res.graph, est, frame="body", kernel=b.kernel,
-                                                                   kernel_constant=b.kernel_constant)}
+                                                                   kernel_constant=b.kernel_constant),
+            "local-map model": local_map_covariances(res.graph, est, config.submap.keyframes,
+                                                     config.loop_closure.submap_keyframes)}
     q = res.report.quality
     out = {"log": str(log), "keyframes": len(est), "loop_closures": res.report.loop_closures.kept,
            "standardized_residual_median": {"loop": q.loop_summary.standardized_median_chi2,
                                             "match": q.match_summary.standardized_median_chi2},
            "ate_keyframes_m": float(np.sqrt(np.mean(np.sum((aligned[:, :2] - est[:, :2]) ** 2, axis=1)))),
-           "methods": {}}
+           "methods": {}, "edges": edge_consistency(res.graph, est, aligned, config.submap.keyframes,
+                                             config.loop_closure.submap_keyframes)}
     for label, cov in covs.items():
         parts = nees_parts(est[1:], aligned[1:], cov[1:])
         out["methods"][label] = {
@@ -77,6 +162,12 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
     print(f"{name:10s} keyframes {len(est):4d}, loops {out['loop_closures']:3d}, keyframe ATE "
           f"{out['ate_keyframes_m']:.3f} m; without ground truth: standardised residual χ² median loops "
           f"{q.loop_summary.standardized_median_chi2}, matches {q.match_summary.standardized_median_chi2} (χ²(3): 2.37)")
+    for kind, m in out["edges"].items():
+        print(f"  {kind:9s} edges {m['edges']:4d}: NEES of the edge against the truth median {m['nees_median']:6.2f} "
+              f"(heading {m['heading_nees_median']:.2f})"
+              + (f", against its local maps {m['local_map_nees_median']:.2f}" if "local_map_nees_median" in m else "")
+              + (f", lag-1 correlation x y θ {' '.join(f'{c:+.2f}' for c in m['lag1_correlation'])}"
+                 if "lag1_correlation" in m else ""))
     for label, m in out["methods"].items():
         print(f"  {label:28s} NEES median {m['nees_median']:8.2f} (position {m['position_nees_median']:7.2f}, "
               f"heading {m['heading_nees_median']:7.2f}), mean {m['nees_mean']:8.2f}, >χ²95 "
