@@ -211,3 +211,38 @@ def test_pipeline_follows_sound_odometry_where_the_scans_are_ambiguous():
     assert abs(along(res.poses) - along(truth)) <= abs(along(odom) - along(truth)) + 0.05
     assert ate(res.poses, truth).rmse <= ate(odom, truth).rmse + 0.05
     assert res.report.unsupported_jumps == ()
+
+
+def test_a_strong_consistent_optimum_is_taken_over_a_stronger_one_that_contradicts_the_odometry():
+    # belgioioso scan 102: 0.95 at 13° from a sound odometry step, 0.73 where the odometry says
+    bar = MotionPriorConfig().override_inlier_ratio
+    right = Candidate(np.array([0.2, 0.0, 0.01]), TIGHT, bar + 0.1)
+    wrong = Candidate(np.array([0.2, 0.0, np.radians(14)]), TIGHT, 0.95)
+    assert choose([wrong, right], PRIOR, ODOM_COV).index == 1
+    # a weak consistent optimum is no such evidence: clear scans still overrule the odometry
+    weak = Candidate(right.pose, TIGHT, bar - 0.2)
+    assert choose([wrong, weak], PRIOR, ODOM_COV).reason == "overruled"
+
+
+def test_a_frozen_odometry_reading_is_no_prior_and_its_catch_up_is_taken_from_where_it_froze():
+    from rsm_graph.pipeline import load_config
+    from rsm_graph.tracking.motion import MotionPrior
+
+    cfg = load_config(overrides={})
+    m = MotionPrior()
+    kf = [np.zeros(3)]
+    step = np.array([0.5, 0.0, 0.0])
+    odo = [np.zeros(3), step, 2 * step]          # moving 0.5 m per scan, stamps 2 s apart (no CV guess)
+    for k, o in enumerate(odo):
+        m.remember(2.0 * k, 0, k * step, o)
+        m.prev_odom = o
+    frozen = odo[-1].copy()                       # the odometry repeats its reading while the robot moves
+    g = m.guesses(6.0, frozen, frozen, kf)
+    assert any(np.allclose(x, 3 * step, atol=1e-6) for x in g)  # the constant-velocity guess is matched
+    assert m.odometry_prediction(6.0, frozen, frozen, g, kf, cfg) == (None, None)
+    m.remember(6.0, 0, 3 * step, frozen)          # the scans placed it right
+    m.prev_odom = frozen
+    caught_up = 4 * step                          # then the odometry catches up in one step
+    g = m.guesses(8.0, caught_up, caught_up, kf)
+    prior, _ = m.odometry_prediction(8.0, caught_up, caught_up, g, kf, cfg)
+    assert np.allclose(prior, 4 * step, atol=1e-6)  # from where it froze, not 1 m ahead of the scans

@@ -12,8 +12,11 @@ odometry, right at that moment, says the robot is. The rule here weighs both:
 * a candidate m with covariance C (the matcher's, as the edge policy passes it on) is **consistent** with
   the prior when its innovation ν = Log(p⁻¹ m) passes the χ² gate νᵀ(Σ_o + C)⁻¹ν ≤ χ²₃(P);
 * the best consistent candidate (highest inlier ratio) is taken, unless an inconsistent candidate has
-  **strong, unambiguous** scan evidence: an inlier ratio of at least ``override_inlier_ratio``, better
-  than every consistent one by more than ``ambiguity_margin``, and no second local optimum elsewhere
+  **strong, unambiguous** scan evidence against the prior: an inlier ratio of at least
+  ``override_inlier_ratio`` where no consistent candidate reaches it (a consistent optimum that strong
+  means the scans fit the odometry's prediction too, and a better-fitting one elsewhere is the
+  matcher's ambiguity, not evidence of an odometry error), better than every consistent one by more
+  than ``ambiguity_margin``, and no second local optimum elsewhere
   (another candidate farther than the matcher's ``auto_max_correction``) within ``ambiguity_margin`` of
   its ratio. That is the case of an
   odometry glitch (mit-csail's 70° jump at 337.8 s): the scans overrule the odometry;
@@ -114,6 +117,11 @@ def choose(candidates, prior=None, prior_covariance=None,
     consistent = [k for k in kept if chi2[k] <= thr]
     if best in consistent:
         return Choice(best, "consistent", chi2[best])
+    if consistent:
+        a = max(consistent, key=lambda k: candidates[k].inlier_ratio)
+        if candidates[a].inlier_ratio >= config.override_inlier_ratio:
+            # the scans also fit the odometry's prediction strongly: they do not contradict it
+            return Choice(a, "consistent", chi2[a])
     b = candidates[best]
     strong = b.inlier_ratio >= config.override_inlier_ratio
     clear = all(b.inlier_ratio - candidates[k].inlier_ratio > config.ambiguity_margin for k in consistent)

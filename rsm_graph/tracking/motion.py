@@ -19,9 +19,44 @@ class MotionPrior:
         self.last_rel = np.zeros(3)  # last matched kf_T_scan (guess when a log has no odometry)
         self.prev_odom = None
         self.recent: list = []  # (stamp, keyframe, kf_T_scan or None if unmatched) of the last two scans
+        self.anchor = None  # (keyframe, kf_T_scan, odometry) of the scan where the last odometry reading began
 
-    def remember(self, stamp, kf: int, rel) -> None:
+    def remember(self, stamp, kf: int, rel, odom=None) -> None:
+        """Remember a tracked scan; ``odom`` its odometry reading. A reading repeated exactly is a frozen
+        odometry (wheel odometry that stops updating and later catches up in one step): the anchor stays
+        at the scan where that reading first appeared, so the catch-up is applied from there."""
         self.recent = (self.recent + [(float(stamp), kf, rel)])[-2:]
+        if odom is None:
+            self.anchor = None
+        elif rel is not None and (self.anchor is None or not np.array_equal(odom, self.anchor[2])):
+            self.anchor = (kf, rel, np.asarray(odom, float))
+
+    def _base(self, keyframe_poses):
+        """(world pose, odometry) the odometry increment to this scan is applied from: the previous scan,
+        or, after a frozen reading, the scan where that reading began (None: unknown)."""
+        if self.anchor is not None and self.prev_odom is not None and np.array_equal(self.anchor[2], self.prev_odom):
+            kf, rel, od = self.anchor
+            return se2.compose(keyframe_poses[kf], rel), od
+        recent = self.recent_poses(keyframe_poses)
+        if recent and recent[-1][1] is not None and self.prev_odom is not None:
+            return recent[-1][1], self.prev_odom
+        return None
+
+    def frozen(self, odom) -> bool:
+        """Whether ``odom`` repeats the previous reading exactly: no measurement of the motion since."""
+        return odom is not None and self.prev_odom is not None and np.array_equal(odom, self.prev_odom)
+
+    def constant_velocity(self, stamp, keyframe_poses, any_interval: bool = False):
+        """The constant-velocity prediction of this scan's world pose from the last two scans, or None.
+        Only across intervals under a second, unless ``any_interval`` (one step per scan without a clock)."""
+        recent = self.recent_poses(keyframe_poses)
+        if len(recent) < 2 or recent[0][1] is None or recent[1][1] is None:
+            return None
+        (t0, p0), (t1, p1) = recent
+        if not (0 < t1 - t0 < 1.0 and 0 < stamp - t1 < 1.0) and not any_interval:
+            return None
+        scale = (stamp - t1) / (t1 - t0) if t1 > t0 and stamp > t1 else 1.0
+        return se2.compose(p1, se2.exp(min(scale, 3.0) * se2.log(se2.between(p0, p1))))
 
     def recent_poses(self, keyframe_poses) -> list:
         """(stamp, world pose or None) of the last two scans, recomputed from (keyframe, relative pose):
@@ -56,15 +91,13 @@ class MotionPrior:
         out = []
         recent = self.recent_poses(keyframe_poses)
         if recent and recent[-1][1] is not None:
-            t1, p1 = recent[-1]
-            if odom is not None and self.prev_odom is not None:
-                out.append(se2.between(kf_pose, se2.compose(p1, se2.between(self.prev_odom, odom))))
-            if len(recent) == 2 and recent[0][1] is not None and (
-                    not out or (0 < t1 - recent[0][0] < 1.0 and 0 < stamp - t1 < 1.0)):
-                t0, p0 = recent[0]
-                scale = (stamp - t1) / (t1 - t0) if t1 > t0 else 1.0
-                step = se2.exp(min(scale, 3.0) * se2.log(se2.between(p0, p1)))
-                out.append(se2.between(kf_pose, se2.compose(p1, step)))
+            base = self._base(keyframe_poses)
+            if odom is not None and base is not None:
+                out.append(se2.between(kf_pose, se2.compose(base[0], se2.between(base[1], odom))))
+            # a frozen reading measures nothing: the constant-velocity guess is matched too, at any interval
+            cv = self.constant_velocity(stamp, keyframe_poses, any_interval=not out or self.frozen(odom))
+            if cv is not None:
+                out.append(se2.between(kf_pose, cv))
         if rel_odom is not None:
             out.append(rel_odom)
         return out or [self.last_rel]
@@ -78,16 +111,18 @@ class MotionPrior:
         from .decision import odometry_plausible
 
         recent = self.recent_poses(keyframe_poses)
-        if odom is not None and self.prev_odom is not None and recent and recent[-1][1] is not None:
-            step = se2.between(self.prev_odom, odom)
+        base = self._base(keyframe_poses) if recent and recent[-1][1] is not None else None
+        if odom is not None and base is not None:
+            step = se2.between(base[1], odom)
             cov = odometry.covariance(step, config.odometry)
-            if len(recent) == 2 and recent[0][1] is not None:
-                (t0, p0), (t1, p1) = recent
-                if 0 < t1 - t0 < 1.0 and 0 < stamp - t1 < 1.0:
-                    cv = se2.exp(min((stamp - t1) / (t1 - t0), 3.0) * se2.log(se2.between(p0, p1)))
-                    if not odometry_plausible(step, cov, cv, odometry.covariance(cv, config.odometry),
-                                              config.motion_prior):
-                        return None, None
+            # a frozen reading is held to the constant-velocity prediction at any interval: it is no
+            # measurement of motion, and a robot that kept moving contradicts it
+            cv = self.constant_velocity(stamp, keyframe_poses, any_interval=self.frozen(odom))
+            if cv is not None:
+                cv_step = se2.between(base[0], cv)
+                if not odometry_plausible(step, cov, cv_step, odometry.covariance(cv_step, config.odometry),
+                                          config.motion_prior):
+                    return None, None
             return guesses[0], cov
         if rel_odom is not None:
             return rel_odom, odometry.covariance(rel_odom, config.odometry)

@@ -84,7 +84,7 @@ class Tracker:
             self.scans.add(scan.stamp, odom, -1, None)
             if usable:
                 self._new_keyframe(n, scan, pts, odom, None, None)
-                self.motion.remember(scan.stamp, 0, np.zeros(3))
+                self.motion.remember(scan.stamp, 0, np.zeros(3), odom)
                 return 0
             return None
         t0 = now()
@@ -110,7 +110,7 @@ class Tracker:
         self.motion.prev_odom = odom
         if usable:
             self.persistence.remember(pts, se2.compose(self.poses[-1], rel if rel is not None else guesses[0]))
-        self.motion.remember(scan.stamp, len(self.keyframes) - 1, rel)
+        self.motion.remember(scan.stamp, len(self.keyframes) - 1, rel, odom)
         self.stats.clock.add("matching", t0)
         if want_kf and usable:
             self.scans.add(scan.stamp, odom, len(self.keyframes), np.zeros(3))
