@@ -246,3 +246,16 @@ def test_a_frozen_odometry_reading_is_no_prior_and_its_catch_up_is_taken_from_wh
     g = m.guesses(8.0, caught_up, caught_up, kf)
     prior, _ = m.odometry_prediction(8.0, caught_up, caught_up, g, kf, cfg)
     assert np.allclose(prior, 4 * step, atol=1e-6)  # from where it froze, not 1 m ahead of the scans
+
+
+def test_odometry_the_constant_velocity_check_doubts_is_kept_only_where_a_strong_match_backs_it():
+    # fhw scan 59: the robot reverses its turn; odometry and a 0.66 match agree, the constant velocity not
+    from rsm_graph.tracking.decision import corroborated
+
+    bar = MotionPriorConfig().override_inlier_ratio
+    turn = np.array([0.1, 0.15, 1.4])
+    backed = Candidate(np.array([0.1, 0.15, 1.38]), TIGHT, bar + 0.05)
+    elsewhere = Candidate(np.array([0.0, 0.07, -0.39]), TIGHT, 0.83)
+    assert corroborated([elsewhere, backed], turn, ODOM_COV)
+    assert not corroborated([elsewhere], turn, ODOM_COV)                     # a glitch: nothing strong there
+    assert not corroborated([elsewhere, Candidate(backed.pose, TIGHT, bar - 0.2)], turn, ODOM_COV)

@@ -8,7 +8,8 @@ odometry, right at that moment, says the robot is. The rule here weighs both:
 * the **motion prior** is the odometry's prediction p with covariance Σ_o (the odometry noise model of
   :mod:`rsm_graph.backend.odometry` for the increment since the previous scan); where scans are less
   than a second apart, the odometry increment must itself agree with the constant-velocity prediction
-  (:func:`odometry_plausible`), else it is no prior (frozen-then-jumping wheel odometry);
+  (:func:`odometry_plausible`), else it is no prior (frozen-then-jumping wheel odometry) unless a
+  strong candidate consistent with it corroborates it (:func:`corroborated`);
 * a candidate m with covariance C (the matcher's, as the edge policy passes it on) is **consistent** with
   the prior when its innovation ν = Log(p⁻¹ m) passes the χ² gate νᵀ(Σ_o + C)⁻¹ν ≤ χ²₃(P);
 * the best consistent candidate (highest inlier ratio) is taken, unless an inconsistent candidate has
@@ -92,6 +93,16 @@ def odometry_plausible(step, step_covariance, cv_step, cv_covariance, config: Mo
     freezes and then catches up in one step, or jumps by tens of degrees between two scans 0.2 s apart,
     fails it: such a step is no prior to hold the scans to."""
     return innovation_chi2(step, step_covariance, cv_step, cv_covariance) <= gate(config.gate_probability)
+
+
+def corroborated(candidates, prior, prior_covariance, config: MotionPriorConfig = MotionPriorConfig()) -> bool:
+    """Whether the scans back an odometry prediction the constant-velocity check doubts: some kept
+    candidate passes the χ² gate against it with a strong inlier ratio (``override_inlier_ratio``). A
+    robot that really reverses its turn between two scans has odometry and scans agreeing against the
+    constant-velocity prediction; an odometry glitch has no strong match where it points."""
+    thr = gate(config.gate_probability)
+    return any(c.kept and c.inlier_ratio >= config.override_inlier_ratio and
+               innovation_chi2(c.pose, c.covariance, prior, prior_covariance) <= thr for c in candidates)
 
 
 def _separate(a: Candidate, b: Candidate, same_place) -> bool:

@@ -104,9 +104,19 @@ class MotionPrior:
 
     def odometry_prediction(self, stamp, odom, rel_odom, guesses, keyframe_poses, config):
         """The odometry's prediction of kf_T_scan and its covariance (the motion prior of
-        :mod:`.decision`), or (None, None) where there is no odometry, or where scans are less than a second
-        apart and the odometry step contradicts the constant-velocity prediction of the same interval
-        (odometry that froze and then caught up in one step is no prior to hold the scans to)."""
+        :mod:`.decision`), or (None, None) where there is none or it is implausible (see
+        :meth:`odometry_prior`)."""
+        prior, cov, plausible = self.odometry_prior(stamp, odom, rel_odom, guesses, keyframe_poses, config)
+        return (prior, cov) if plausible else (None, None)
+
+    def odometry_prior(self, stamp, odom, rel_odom, guesses, keyframe_poses, config):
+        """(prediction of kf_T_scan, covariance, plausible): the odometry's prediction ((None, None, True)
+        where there is no odometry) and whether it agrees with the constant-velocity prediction of the same
+        interval (scans less than a second apart, or any interval where the reading is frozen). Odometry
+        that froze while the robot moved, or jumped by tens of degrees between two scans, is no prior to
+        hold the scans to unless the scans corroborate it (:func:`.decision.corroborated`). After a frozen
+        reading the step is taken from the scan where that reading began, so the catch-up step is a prior
+        again."""
         from ..backend import odometry
         from .decision import odometry_plausible
 
@@ -122,11 +132,11 @@ class MotionPrior:
                 cv_step = se2.between(base[0], cv)
                 if not odometry_plausible(step, cov, cv_step, odometry.covariance(cv_step, config.odometry),
                                           config.motion_prior):
-                    return None, None
-            return guesses[0], cov
+                    return guesses[0], cov, False
+            return guesses[0], cov, True
         if rel_odom is not None:
-            return rel_odom, odometry.covariance(rel_odom, config.odometry)
-        return None, None
+            return rel_odom, odometry.covariance(rel_odom, config.odometry), True
+        return None, None, True
 
 
 def fuse(match_rel, match_cov, odom_rel, odom_cov, gate: float = chi2.quantile(0.999)) -> np.ndarray:

@@ -16,7 +16,7 @@ from .. import se2
 from ..backend import edge_policy, odometry
 from ..graph import PoseGraph
 from ..stopwatch import Stopwatch, now
-from .decision import Candidate, choose
+from .decision import Candidate, choose, corroborated
 from .dynamics import OnlinePrior
 from .keyframes import is_keyframe
 from .motion import MotionPrior, fuse
@@ -95,10 +95,10 @@ class Tracker:
         match, decision, rel = None, None, None
         if usable and (want_kf or self.cfg.nonkeyframes == "match" or rel_odom is None):
             weights = self.persistence.weights(pts, se2.compose(self.poses[-1], guesses[0]))
-            prior, prior_cov = self.motion.odometry_prediction(scan.stamp, odom, rel_odom, guesses, self.poses,
-                                                               self.cfg)
+            prior, prior_cov, plausible = self.motion.odometry_prior(scan.stamp, odom, rel_odom, guesses,
+                                                                     self.poses, self.cfg)
             match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, weights, **kw),
-                                         self.cfg, prior, prior_cov, self.stats.prior_choices)
+                                         self.cfg, prior, prior_cov, self.stats.prior_choices, plausible)
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -192,11 +192,14 @@ class Tracker:
         return self.scans.poses(self.keyframes, kf_poses)
 
 
-def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict | None = None):
+def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict | None = None,
+               plausible: bool = True):
     """(MatchResult, EdgeDecision) of the match taken among those started from ``guesses`` (best first):
     ``match(guess, initial_search=None)`` matches the scan from one guess, ``config`` is the PipelineConfig
     (matcher, edge policy, motion prior), ``prior`` / ``prior_cov`` the odometry's prediction of kf_T_scan
-    and its covariance (None: no prior), ``choices`` counts the decisions by reason.
+    and its covariance (None: no prior), ``choices`` counts the decisions by reason; a prior that is not
+    ``plausible`` (it contradicts the constant-velocity prediction) counts only where the candidates
+    corroborate it (:func:`~rsm_graph.tracking.decision.corroborated`).
 
     The scan is matched from the first guess, and from each other guess that could lead elsewhere. A later
     guess is skipped when the best match so far is good (kept, inlier ratio at least
@@ -224,6 +227,9 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
         if best is None or (decision.action != "drop" and
                             (best[1].action == "drop" or m.inlier_ratio > best[0].inlier_ratio)):
             best = (m, decision)
+    if prior is not None and not plausible and not corroborated(_candidates(tried), prior, prior_cov,
+                                                                config.motion_prior):
+        prior = prior_cov = None
     choice = _choose(tried, prior, prior_cov, config)
     if prior is not None and choice.reason in ("overruled", "prior"):
         m = match(prior, initial_search="never")
@@ -243,6 +249,9 @@ def _decide(m, config):
                               config.edge_policy)
 
 
+def _candidates(tried):
+    return [Candidate(m.pose, d.covariance if d.action != "drop" else None, float(m.inlier_ratio)) for m, d in tried]
+
+
 def _choose(tried, prior, prior_cov, config):
-    return choose([Candidate(m.pose, d.covariance if d.action != "drop" else None, float(m.inlier_ratio))
-                   for m, d in tried], prior, prior_cov, config.motion_prior, config.matcher.auto_max_correction)
+    return choose(_candidates(tried), prior, prior_cov, config.motion_prior, config.matcher.auto_max_correction)
