@@ -47,6 +47,8 @@ motion_prior:
   enabled: true
   gate_probability: 0.999
   override_inlier_ratio: 0.6
+  span_gate: false
+  seconded: false
   ambiguity_margin: 0.05
 loop_closure:
   enabled: true

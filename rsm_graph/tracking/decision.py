@@ -22,7 +22,15 @@ odometry, right at that moment, says the robot is. The rule here weighs both:
   its ratio. That is the case of an
   odometry glitch (mit-csail's 70° jump at 337.8 s): the scans overrule the odometry;
 * when no candidate is consistent and none is strong and unambiguous, **no** match is taken: the
-  odometry increment stands (an odometry edge, not a jump).
+  odometry increment stands (an odometry edge, not a jump);
+* odometry **seconded** by the constant-velocity prediction (the two agree within the χ² gate) is not
+  overruled: a glitch of the odometry shows as its disagreement with the robot's recent motion, and
+  odometry and constant velocity wrong alike is far less likely than one wrong match;
+* consistency is also asked over the **span** of scans the odometry has been followed since the last
+  keyframe (or since the last scan placed against its odometry step), with the noise model of that
+  longer increment: matches that each fall a little short of the odometry (a group walking ahead down a
+  corridor holds the scans still) pass every step's gate and fail the span's. Such a candidate cannot
+  overrule the odometry: a glitch shows in one step, and this one fits the step.
 
 Without odometry there is no prior and the best inlier ratio wins, as before.
 """
@@ -45,6 +53,13 @@ class MotionPriorConfig:
         min=0.5, max=0.999999, help="χ² (3 dof) probability of the gate on a candidate's innovation"))
     override_inlier_ratio: float = field(default=0.6, metadata=dict(
         min=0.0, max=1.0, help="inlier ratio a match contradicting the odometry needs to overrule it"))
+    span_gate: bool = field(default=False, metadata=dict(
+        help="also gate every candidate against the odometry over the span it has been followed since the "
+             "last keyframe (catches matches creeping short of the odometry; off: on the Freiburg bags the "
+             "odometry departs from its noise model within a span)"))
+    seconded: bool = field(default=False, metadata=dict(
+        help="odometry agreeing with the constant-velocity prediction is never overruled (off: FR079's "
+             "odometry and constant velocity are wrong together where the scans are right)"))
     ambiguity_margin: float = field(default=0.05, metadata=dict(
         min=0.0, max=1.0, help="a second optimum within this inlier ratio of the best makes the scans "
                                "ambiguous"))
@@ -114,9 +129,12 @@ def _separate(a: Candidate, b: Candidate, same_place) -> bool:
 
 
 def choose(candidates, prior=None, prior_covariance=None,
-           config: MotionPriorConfig = MotionPriorConfig(), same_place=(0.3, 0.1)) -> Choice:
+           config: MotionPriorConfig = MotionPriorConfig(), same_place=(0.3, 0.1), span=None,
+           seconded: bool = False) -> Choice:
     """Which candidate alignment to take (see the module docstring); ``same_place`` (metres, radians):
-    candidates closer than that are one optimum."""
+    candidates closer than that are one optimum; ``span``: (prediction, covariance) of the odometry over
+    the span it has been followed (None: the step's prior alone); ``seconded``: the prior agrees with the
+    constant-velocity prediction of the same interval, so that no candidate overrules it."""
     kept = [k for k, c in enumerate(candidates) if c.kept]
     if not kept:
         return Choice(None, "none kept", float("nan"))
@@ -124,8 +142,12 @@ def choose(candidates, prior=None, prior_covariance=None,
     if prior is None or prior_covariance is None or not config.enabled:
         return Choice(best, "no prior", float("nan"))
     thr = gate(config.gate_probability)
+    span = span if config.span_gate else None
+    seconded = seconded and config.seconded
     chi2 = {k: innovation_chi2(candidates[k].pose, candidates[k].covariance, prior, prior_covariance) for k in kept}
-    consistent = [k for k in kept if chi2[k] <= thr]
+    spanned = {k: 0.0 for k in kept} if span is None or span[0] is None else {
+        k: innovation_chi2(candidates[k].pose, candidates[k].covariance, span[0], span[1]) for k in kept}
+    consistent = [k for k in kept if chi2[k] <= thr and spanned[k] <= thr]
     if best in consistent:
         return Choice(best, "consistent", chi2[best])
     if consistent:
@@ -134,7 +156,12 @@ def choose(candidates, prior=None, prior_covariance=None,
             # the scans also fit the odometry's prediction strongly: they do not contradict it
             return Choice(a, "consistent", chi2[a])
     b = candidates[best]
-    strong = b.inlier_ratio >= config.override_inlier_ratio
+    # an odometry glitch is a step: a match that fits this step's odometry and departs from the span's
+    # is the scans creeping away from it, no evidence against the odometry
+    if seconded and span is not None and span[0] is not None:
+        # seconded only where the span so far followed the odometry (its prediction agrees with the step's)
+        seconded = innovation_chi2(prior, np.zeros((3, 3)), span[0], span[1] + prior_covariance) <= thr
+    strong = b.inlier_ratio >= config.override_inlier_ratio and chi2[best] > thr and not seconded
     clear = all(b.inlier_ratio - candidates[k].inlier_ratio > config.ambiguity_margin for k in consistent)
     rivals = [k for k in kept if k != best and k not in consistent and
               candidates[k].inlier_ratio >= b.inlier_ratio - config.ambiguity_margin and

@@ -20,6 +20,7 @@ class MotionPrior:
         self.prev_odom = None
         self.recent: list = []  # (stamp, keyframe, kf_T_scan or None if unmatched) of the last two scans
         self.anchor = None  # (keyframe, kf_T_scan, odometry) of the scan where the last odometry reading began
+        self.span = None  # (keyframe, kf_T_scan, odometry) of the scan the odometry has been followed from since
 
     def remember(self, stamp, kf: int, rel, odom=None) -> None:
         """Remember a tracked scan; ``odom`` its odometry reading. A reading repeated exactly is a frozen
@@ -102,17 +103,39 @@ class MotionPrior:
             out.append(rel_odom)
         return out or [self.last_rel]
 
+    def restart_span(self, kf: int, rel, odom) -> None:
+        """Start the span of followed odometry at this scan: a new keyframe, or a scan placed against its
+        odometry step (a glitch the scans overruled, an implausible or missing reading)."""
+        self.span = None if odom is None or rel is None else (kf, np.asarray(rel, float), np.asarray(odom, float))
+
+    def span_prediction(self, odom, keyframe_poses, config):
+        """The odometry's prediction of kf_T_scan over the whole span since :meth:`restart_span` and its
+        covariance under the odometry noise model of that longer increment, or (None, None).
+
+        Each step's gate alone lets a match fall short of the odometry by a little at every scan (a group
+        walking ahead of the robot down a corridor holds the scans still): step by step within the gate,
+        over the span far outside the noise the model gives odometry over that distance."""
+        from ..backend import odometry
+
+        if self.span is None or odom is None:
+            return None, None
+        kf, rel, o = self.span
+        step = se2.between(o, odom)
+        pred = se2.between(keyframe_poses[-1], se2.compose(se2.compose(keyframe_poses[kf], rel), step))
+        return pred, odometry.covariance(step, config.odometry)
+
     def odometry_prediction(self, stamp, odom, rel_odom, guesses, keyframe_poses, config):
         """The odometry's prediction of kf_T_scan and its covariance (the motion prior of
         :mod:`.decision`), or (None, None) where there is none or it is implausible (see
         :meth:`odometry_prior`)."""
         prior, cov, plausible = self.odometry_prior(stamp, odom, rel_odom, guesses, keyframe_poses, config)
-        return (prior, cov) if plausible else (None, None)
+        return (prior, cov) if plausible is not False else (None, None)
 
     def odometry_prior(self, stamp, odom, rel_odom, guesses, keyframe_poses, config):
-        """(prediction of kf_T_scan, covariance, plausible): the odometry's prediction ((None, None, True)
+        """(prediction of kf_T_scan, covariance, plausible): the odometry's prediction ((None, None, None)
         where there is no odometry) and whether it agrees with the constant-velocity prediction of the same
-        interval (scans less than a second apart, or any interval where the reading is frozen). Odometry
+        interval (scans less than a second apart, or any interval where the reading is frozen): True, False,
+        or None where there is no such prediction to check it against. Odometry
         that froze while the robot moved, or jumped by tens of degrees between two scans, is no prior to
         hold the scans to unless the scans corroborate it (:func:`.decision.corroborated`). After a frozen
         reading the step is taken from the scan where that reading began, so the catch-up step is a prior
@@ -133,10 +156,11 @@ class MotionPrior:
                 if not odometry_plausible(step, cov, cv_step, odometry.covariance(cv_step, config.odometry),
                                           config.motion_prior):
                     return guesses[0], cov, False
-            return guesses[0], cov, True
+                return guesses[0], cov, True
+            return guesses[0], cov, None
         if rel_odom is not None:
-            return rel_odom, odometry.covariance(rel_odom, config.odometry), True
-        return None, None, True
+            return rel_odom, odometry.covariance(rel_odom, config.odometry), None
+        return None, None, None
 
 
 def fuse(match_rel, match_cov, odom_rel, odom_cov, gate: float = chi2.quantile(0.999)) -> np.ndarray:

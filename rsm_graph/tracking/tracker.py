@@ -85,6 +85,7 @@ class Tracker:
             if usable:
                 self._new_keyframe(n, scan, pts, odom, None, None)
                 self.motion.remember(scan.stamp, 0, np.zeros(3), odom)
+                self.motion.restart_span(0, np.zeros(3), odom)
                 return 0
             return None
         t0 = now()
@@ -97,8 +98,11 @@ class Tracker:
             weights = self.persistence.weights(pts, se2.compose(self.poses[-1], guesses[0]))
             prior, prior_cov, plausible = self.motion.odometry_prior(scan.stamp, odom, rel_odom, guesses,
                                                                      self.poses, self.cfg)
+            span = self.motion.span_prediction(odom, self.poses, self.cfg) if plausible is not False else None
+            reasons = []
             match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, weights, **kw),
-                                         self.cfg, prior, prior_cov, self.stats.prior_choices, plausible)
+                                         self.cfg, prior, prior_cov, self.stats.prior_choices, plausible, span,
+                                         reasons)
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -110,17 +114,21 @@ class Tracker:
         self.motion.prev_odom = odom
         if usable:
             self.persistence.remember(pts, se2.compose(self.poses[-1], rel if rel is not None else guesses[0]))
-        self.motion.remember(scan.stamp, len(self.keyframes) - 1, rel, odom)
+        placed = rel if rel is not None or decision is None or reasons[-1] != "prior" else prior
+        self.motion.remember(scan.stamp, len(self.keyframes) - 1, placed, odom)
         self.stats.clock.add("matching", t0)
         if want_kf and usable:
             self.scans.add(scan.stamp, odom, len(self.keyframes), np.zeros(3))
             self._new_keyframe(n, scan, pts, odom, match, decision, rel_odom, rel)
+            self.motion.restart_span(len(self.keyframes) - 1, np.zeros(3), odom)
             self.stats.actions[decision.action if decision else "drop"] += 1
             nan = float("nan")
             self.stats.keyframe_matches.append((decision.action if decision else "drop",
                                                 float(match.inlier_ratio) if match else nan,
                                                 float(match.condition_number) if match else nan))
             return len(self.keyframes) - 1
+        if match is not None and reasons[-1] in ("overruled", "no prior"):
+            self.motion.restart_span(len(self.keyframes) - 1, rel, odom)  # placed against its odometry step
         self.scans.add(scan.stamp, odom, len(self.keyframes) - 1, rel)
         if decision is not None:
             self.stats.nonkeyframe_actions[decision.action] += 1
@@ -193,13 +201,17 @@ class Tracker:
 
 
 def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict | None = None,
-               plausible: bool = True):
+               plausible: bool = True, span=None, reasons: list | None = None):
     """(MatchResult, EdgeDecision) of the match taken among those started from ``guesses`` (best first):
     ``match(guess, initial_search=None)`` matches the scan from one guess, ``config`` is the PipelineConfig
     (matcher, edge policy, motion prior), ``prior`` / ``prior_cov`` the odometry's prediction of kf_T_scan
     and its covariance (None: no prior), ``choices`` counts the decisions by reason; a prior that is not
     ``plausible`` (it contradicts the constant-velocity prediction) counts only where the candidates
-    corroborate it (:func:`~rsm_graph.tracking.decision.corroborated`).
+    corroborate it (:func:`~rsm_graph.tracking.decision.corroborated`); ``span`` the odometry's
+    (prediction, covariance) over the span it has been followed (:meth:`.MotionPrior.span_prediction`);
+    ``reasons`` gets the decision's reason appended. A prior that is ``plausible`` (True: checked against
+    the constant-velocity prediction and agreeing) is seconded by that second motion model and cannot be
+    overruled.
 
     The scan is matched from the first guess, and from each other guess that could lead elsewhere. A later
     guess is skipped when the best match so far is good (kept, inlier ratio at least
@@ -227,16 +239,18 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
         if best is None or (decision.action != "drop" and
                             (best[1].action == "drop" or m.inlier_ratio > best[0].inlier_ratio)):
             best = (m, decision)
-    if prior is not None and not plausible and not corroborated(_candidates(tried), prior, prior_cov,
+    if prior is not None and plausible is False and not corroborated(_candidates(tried), prior, prior_cov,
                                                                 config.motion_prior):
         prior = prior_cov = None
-    choice = _choose(tried, prior, prior_cov, config)
+    choice = _choose(tried, prior, prior_cov, config, span, plausible is True)
     if prior is not None and choice.reason in ("overruled", "prior"):
         m = match(prior, initial_search="never")
         tried.append((m, _decide(m, config)))
-        choice = _choose(tried, prior, prior_cov, config)
+        choice = _choose(tried, prior, prior_cov, config, span, plausible is True)
     if choices is not None:
         choices[choice.reason] = choices.get(choice.reason, 0) + 1
+    if reasons is not None:
+        reasons.append(choice.reason)
     if choice.index is None:
         if choice.reason == "prior":  # every match contradicts the odometry, none clearly: no match edge
             return best[0], edge_policy.EdgeDecision("drop", None, "contradicts the motion prior")
@@ -253,5 +267,6 @@ def _candidates(tried):
     return [Candidate(m.pose, d.covariance if d.action != "drop" else None, float(m.inlier_ratio)) for m, d in tried]
 
 
-def _choose(tried, prior, prior_cov, config):
-    return choose(_candidates(tried), prior, prior_cov, config.motion_prior, config.matcher.auto_max_correction)
+def _choose(tried, prior, prior_cov, config, span=None, seconded=False):
+    return choose(_candidates(tried), prior, prior_cov, config.motion_prior, config.matcher.auto_max_correction,
+                  span, seconded)
