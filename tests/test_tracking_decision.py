@@ -259,3 +259,24 @@ def test_odometry_the_constant_velocity_check_doubts_is_kept_only_where_a_strong
     assert corroborated([elsewhere, backed], turn, ODOM_COV)
     assert not corroborated([elsewhere], turn, ODOM_COV)                     # a glitch: nothing strong there
     assert not corroborated([elsewhere, Candidate(backed.pose, TIGHT, bar - 0.2)], turn, ODOM_COV)
+
+
+def test_the_span_gate_stops_a_match_creeping_short_of_the_odometry():
+    # a group walking ahead down a corridor holds the scans still: 0.1 m behind this 0.2 m step (within its
+    # gate), 0.6 m behind the 0.8 m the odometry drove since the keyframe (far outside that span's noise)
+    creep = Candidate(np.array([0.1, 0.0, 0.0]), TIGHT, 0.95)
+    span = (np.array([0.7, 0.0, 0.0]), np.diag([0.1 ** 2, 0.1 ** 2, np.radians(2.0) ** 2]))
+    assert choose([creep], PRIOR, ODOM_COV, span=span).index == 0  # the key is off by default
+    on = MotionPriorConfig(span_gate=True)
+    choice = choose([creep], PRIOR, ODOM_COV, on, span=span)
+    assert choice.index is None and choice.reason == "prior"  # it fits the step: no glitch, no overruling
+    # a match that keeps up with the odometry over the span passes both gates
+    assert choose([Candidate(np.array([0.7, 0.0, 0.0]), TIGHT, 0.9)], np.array([0.7, 0.0, 0.0]), ODOM_COV, on,
+                  span=span).reason == "consistent"
+
+
+def test_odometry_seconded_by_constant_velocity_is_not_overruled_when_asked():
+    wrong = Candidate(np.array([0.2, 0.0, np.radians(30)]), TIGHT, 0.95)
+    assert choose([wrong], PRIOR, ODOM_COV, seconded=True).reason == "overruled"  # off by default
+    choice = choose([wrong], PRIOR, ODOM_COV, MotionPriorConfig(seconded=True), seconded=True)
+    assert choice.index is None and choice.reason == "prior"
