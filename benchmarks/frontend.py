@@ -4,8 +4,8 @@
     .venv/bin/python benchmarks/frontend.py --quick    # a short smoke run
     .venv/bin/python benchmarks/frontend.py --only 2 --kernels l2 --pairs 61,91 --diagnose   # single pairs
     .venv/bin/python benchmarks/frontend.py --only 25 --set final_kernel=none   # check a constant everywhere
-    .venv/bin/python benchmarks/frontend.py --only 2 --kernels cauchy+gm --before search_thinned=true \
-        --json benchmarks/results/frontend.json   # the default against the thinned search, same run, as JSON
+    .venv/bin/python benchmarks/frontend.py --only 2 --kernels cauchy+gm --before search_thinned=false \
+        --json benchmarks/results/frontend.json   # the default against the old rule, same run, as JSON
 
 Sections (the issue's "must show" list): 1 seed scene, 2 ray-cast pairs with movers and large initial
 errors (per kernel and per case) and 2b a held-out set (disjoint seeds, sensor varied per pair) for the

@@ -98,7 +98,7 @@ class MatchConfig:
         min=0.0, help="metres: half-width of the correlative search window"))
     search_window_theta: float = field(default=0.6, metadata=dict(
         min=0.0, max=3.1416, help="radians: half-width of the correlative search window in heading"))
-    search_thinned: bool = field(default=False, metadata=dict(
+    search_thinned: bool = field(default=True, metadata=dict(
         help="the correlative search also scores the source thinned to source_spacing, where every point stands "
              "for the same length of surface (a nearby body hit by many beams cannot outvote the walls, as in the "
              "choice among the refined candidates), and the winners of both searches are refined"))
