@@ -330,6 +330,8 @@ def speed_table(entry: dict) -> str:
     r = entry["results"]
     logs = [(name, out) for name, out in r["bags"].items()] + [(f"dense floor {m} min", out)
                                                              for m, out in r["curve"].items() if isinstance(out, dict) and "new" in out]
+    if isinstance(r.get("dense"), dict) and "new" in r["dense"]:
+        logs.append((f"dense floor {r['dense']['new']['duration_s'] / 60:.0f} min (the dense log)", r["dense"]))
     rows = []
     for name, out in logs:
         for variant in ("baseline", "new"):
@@ -345,7 +347,7 @@ def speed_table(entry: dict) -> str:
 TABLES = {"uncertainty": uncertainty_table, "demo": demo_table, "radish": radish_table,
           "generalization": generalization_table, "kernels": kernels_table, "reading": reading_table,
           "calibrate": calibrate_table, "sessions": sessions_table, "frontend": frontend_table,
-          "loop_search": loop_search_table, "speed": speed_table}
+          "loop_search": loop_search_table, "speed": speed_table, "speed_long": speed_table}
 
 
 def section(name: str, entry: dict) -> str:
