@@ -61,7 +61,7 @@ def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
     return out_dir
 
 
-def _grid(result):
+def run_grid(result):
     """The run's occupancy grid (from the keyframes) and the note of its plan (empty if as configured)."""
     from .io.clearing import grid_options
     from .io.occupancy import build_grid, plan_grid
@@ -86,7 +86,7 @@ def _write_optional(result, tmp: Path, warnings: list, missing: list) -> None:
     grid = None
     if out.map or out.png or out.html:
         try:
-            grid, note = _grid(result)
+            grid, note = run_grid(result)
             if note:
                 warnings.append(note)
         except (MemoryError, ValueError, OSError) as exc:

@@ -171,11 +171,9 @@ def _write_demo(out, inputs, result, base, trajectories, summary, log) -> list:
     from dataclasses import replace
 
     from ..atomic import atomic_directory, write_json
-    from ..io.clearing import grid_options
-    from ..io.occupancy import build_grid, plan_grid
     from ..io.plot import plot_trajectory_png
     from ..io.tum import write_tum
-    from ..outputs import position_ellipses
+    from ..outputs import position_ellipses, run_grid
     from ..pipeline import write_outputs
     from ..sim.evaluate import BASELINE_OVERRIDES
 
@@ -186,12 +184,7 @@ def _write_demo(out, inputs, result, base, trajectories, summary, log) -> list:
         write_outputs(no_png, tmp, notes=notes)
         if base is not None:
             write_tum(tmp / "trajectory_l2.tum", base[0], base[1])
-        plan = plan_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
-                         resolution=config.output.map_resolution)
-        masks = None if result.keyframe_labels is None else [~d for d in result.keyframe_labels]
-        clearing = grid_options(config, plan.resolution) if config.dynamics.static_map else {}
-        grid = build_grid(result.keyframe_poses, list(result.keyframe_scans), frame="laser",
-                          resolution=plan.resolution, max_range=plan.max_range, hit_masks=masks, **clearing)
+        grid, _note = run_grid(result)
         kf = result.keyframe_poses
         plot_trajectory_png(tmp / "trajectory.png", grid=grid, trajectories=trajectories,
                             loop_closures=[(kf[j, :2], kf[i, :2]) for j, i in result.loop_closures],
