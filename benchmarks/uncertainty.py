@@ -44,12 +44,6 @@ def nees_parts(est, truth, cov) -> dict:
     return {"pose": nees(est, truth, cov), "position": pos, "heading": err[:, 2] ** 2 / cov[:, 2, 2]}
 
 
-def _adjoint(t) -> np.ndarray:
-    """Ad of an SE(2) pose in (x, y, θ) order: moves a body-tangent perturbation across frames."""
-    c, s = np.cos(t[2]), np.sin(t[2])
-    return np.array([[c, -s, t[1]], [s, c, -t[0]], [0.0, 0.0, 1.0]])
-
-
 def _map_keys(edge, submap: int, loop_submap: int):
     """(keyframes of the target local map, of the source local map) an edge was matched between; the
     two end keyframes alone for odometry."""
@@ -73,11 +67,11 @@ def local_map_covariances(graph, est, submap: int, loop_submap: int) -> np.ndarr
     for e in graph.edges:
         tk, sk = _map_keys(e, submap, loop_submap)
         a = np.zeros((3, 3 * n))
-        ad = _adjoint(se2.between(est[e.j], est[e.i]))
+        ad = se2.adjoint(se2.between(est[e.j], est[e.i]))
         for t in tk:
-            a[:, 3 * t:3 * t + 3] -= ad @ _adjoint(se2.between(est[e.i], est[t])) / len(tk)
+            a[:, 3 * t:3 * t + 3] -= ad @ se2.adjoint(se2.between(est[e.i], est[t])) / len(tk)
         for s_ in sk:
-            a[:, 3 * s_:3 * s_ + 3] += _adjoint(se2.between(est[e.j], est[s_])) / len(sk)
+            a[:, 3 * s_:3 * s_ + 3] += se2.adjoint(se2.between(est[e.j], est[s_])) / len(sk)
         h += a.T @ e.information @ a
     p = np.linalg.inv(h[3:, 3:])
     cov = np.zeros((n, 3, 3))
@@ -105,10 +99,10 @@ def edge_consistency(graph, est, truth, submap: int, loop_submap: int) -> dict:
         i, j = e.i, e.j
         plain = se2.log(se2.between(e.measurement, se2.between(truth[i], truth[j])))
         tk, sk = _map_keys(e, submap, loop_submap)
-        ad = _adjoint(se2.between(est[j], est[i]))
+        ad = se2.adjoint(se2.between(est[j], est[i]))
         local = se2.log(se2.between(e.measurement, se2.between(est[i], est[j])))
-        local = local - sum(ad @ _adjoint(se2.between(est[i], est[t])) @ xi[t] for t in tk) / len(tk) \
-            + sum(_adjoint(se2.between(est[j], est[s])) @ xi[s] for s in sk) / len(sk)
+        local = local - sum(ad @ se2.adjoint(se2.between(est[i], est[t])) @ xi[t] for t in tk) / len(tk) \
+            + sum(se2.adjoint(se2.between(est[j], est[s])) @ xi[s] for s in sk) / len(sk)
         out.setdefault(e.kind, []).append((plain, local, np.linalg.cholesky(e.covariance)))
     res = {}
     for kind, rows in out.items():

@@ -62,6 +62,25 @@ def between(a, b) -> np.ndarray:
     return compose(inverse(a), b)
 
 
+def adjoint(pose) -> np.ndarray:
+    """SE(2) adjoint in GTSAM's (x, y, θ) order, (3, 3) for a pose (3,) or (N, 3, 3) for a stack:
+    Exp(Ad(T) ξ) = T Exp(ξ) T⁻¹ (GTSAM's ``Pose2.AdjointMap``); it moves a tangent perturbation across frames."""
+    t = np.asarray(pose, dtype=float)
+    T = t.reshape(-1, 3)
+    c, s, x, y = np.cos(T[:, 2]), np.sin(T[:, 2]), T[:, 0], T[:, 1]
+    A = np.zeros((len(T), 3, 3))
+    A[:, 0, 0], A[:, 0, 1], A[:, 0, 2] = c, -s, y
+    A[:, 1, 0], A[:, 1, 1], A[:, 1, 2] = s, c, -x
+    A[:, 2, 2] = 1.0
+    return A[0] if t.ndim == 1 else A
+
+
+def transport(pose, cov) -> np.ndarray:
+    """Ad(T) Σ Ad(T)ᵀ: a covariance (or a stack of them) moved across the frame change ``pose``."""
+    A = adjoint(pose)
+    return A @ cov @ np.swapaxes(A, -1, -2)
+
+
 def transform_points(pose, points) -> np.ndarray:
     """Map (N, 2) points from the pose's child frame into its parent frame: R p + t. ``pose`` is one
     (3,) pose, or (N, 3) with one pose per point."""

@@ -135,7 +135,7 @@ def test_adjoint_matches_gtsam_and_its_definition():
     import gtsam
 
     T = np.array([[1.5, -2.0, 0.7], [0.0, 3.0, -2.9]])
-    A = groups._adjoint(T)
+    A = se2.adjoint(T)
     xi = np.array([0.1, -0.2, 0.05])
     for k, t in enumerate(T):
         np.testing.assert_allclose(A[k], se2.to_pose2(t).AdjointMap(), atol=1e-12)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import numpy as np
 
 from .. import se2
-from .groups import _adjoint, _transport
 
 
 def chain_covariance(graph, ids, dead) -> np.ndarray | None:
@@ -42,18 +41,18 @@ def chain_covariance(graph, ids, dead) -> np.ndarray | None:
         return None
     cov = np.linalg.inv(info[c])
     back = pos[c, 0] > pos[c, 1]
-    cov[back] = _transport(z[c][back], cov[back])   # the step k → k+1 of a backwards edge
+    cov[back] = se2.transport(z[c][back], cov[back])   # the step k → k+1 of a backwards edge
     # parallel odometry edges over one step (e.g. wheel odometry and a scan match) are fused
     fused = np.zeros((n, 3, 3))
     np.add.at(fused, lo + 1, np.linalg.inv(cov))
     Q = np.zeros((n, 3, 3))
     Q[1:] = np.linalg.inv(fused[1:])
-    return np.cumsum(_transport(dead, Q), axis=0)
+    return np.cumsum(se2.transport(dead, Q), axis=0)
 
 
 def relative_covariance(G, dead, i: int, j: int) -> np.ndarray:
     """Covariance of D(i)⁻¹ D(j) (its right perturbation, Ad(D(j)⁻¹)(ε_j − ε_i)) under the odometry, i < j."""
-    A = _adjoint(se2.inverse(dead[[j]]))[0]
+    A = se2.adjoint(se2.inverse(dead[[j]]))[0]
     return A @ (G[j] - G[i]) @ A.T
 
 
@@ -102,7 +101,7 @@ class _Joint:
     def __init__(self, G, dead, pos, z, info):
         self.G, self.i, self.j = G, pos[:, 0], pos[:, 1]
         self.e = se2.log(se2.between(z, se2.between(dead[self.i], dead[self.j])))
-        self.A = _adjoint(se2.inverse(dead[self.j]))
+        self.A = se2.adjoint(se2.inverse(dead[self.j]))
         self.noise = np.linalg.inv(info)
         R = len(pos)
         self.blocks = np.einsum("rab,rbc,rdc->rad", self.A, self._chain(np.arange(R), self.i, self.j),

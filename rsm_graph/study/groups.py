@@ -12,21 +12,6 @@ from scipy.spatial import cKDTree
 from .. import chi2, se2
 
 
-def _adjoint(T: np.ndarray) -> np.ndarray:
-    """SE(2) adjoint (N,3,3) in GTSAM's (x, y, θ) order: Exp(Ad(T) ξ) = T Exp(ξ) T⁻¹."""
-    c, s_, x, y = np.cos(T[:, 2]), np.sin(T[:, 2]), T[:, 0], T[:, 1]
-    A = np.zeros((len(T), 3, 3))
-    A[:, 0, 0], A[:, 0, 1], A[:, 0, 2] = c, -s_, y
-    A[:, 1, 0], A[:, 1, 1], A[:, 1, 2] = s_, c, -x
-    A[:, 2, 2] = 1.0
-    return A
-
-
-def _transport(T: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    A = _adjoint(T)
-    return A @ cov @ np.transpose(A, (0, 2, 1))
-
-
 def odometry_step_covariance(graph) -> np.ndarray:
     """Mean covariance of one odometry step (zero if the graph has no odometry)."""
     odo = graph.odometry_mask()
@@ -50,7 +35,7 @@ def pair_cycles(graph, lc_index, radius: int, dead_reckoning) -> tuple[np.ndarra
     flip = ij[:, 0] > ij[:, 1]
     lo_hi = np.sort(ij, axis=1)
     cov = np.linalg.inv(info)
-    cov[flip] = _transport(z[flip], cov[flip])
+    cov[flip] = se2.transport(z[flip], cov[flip])
     z = np.where(flip[:, None], se2.inverse(z), z)
     pairs = cKDTree(lo_hi.astype(float)).query_pairs(radius, p=np.inf, output_type="ndarray")
     if not len(pairs):
@@ -65,8 +50,8 @@ def pair_cycles(graph, lc_index, radius: int, dead_reckoning) -> tuple[np.ndarra
     n2 = np.abs(lo_hi[a, 1] - lo_hi[b, 1])[:, None, None]
     tail_b = se2.compose(z[b], o2)
     loop = se2.compose(se2.inverse(z[a]), se2.compose(o1, tail_b))
-    sigma = (_transport(se2.inverse(loop), cov[a]) + _transport(se2.inverse(tail_b), n1 * step_cov)
-             + _transport(se2.inverse(o2), cov[b]) + n2 * step_cov)
+    sigma = (se2.transport(se2.inverse(loop), cov[a]) + se2.transport(se2.inverse(tail_b), n1 * step_cov)
+             + se2.transport(se2.inverse(o2), cov[b]) + n2 * step_cov)
     e = se2.log(loop)
     return pairs, np.einsum("ni,nij,nj->n", e, np.linalg.inv(sigma), e)
 

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import se2
-from .groups import _adjoint, _transport
 
 
 @dataclass(frozen=True)
@@ -124,7 +123,7 @@ def reduce_graph(graph, dead_reckoning, max_heading_variance: float = MAX_HEADIN
     c = np.nonzero(chain)[0]
     cov = np.linalg.inv(info[c])
     back = pos[c, 0] > pos[c, 1]
-    cov[back] = _transport(z[c][back], cov[back])
+    cov[back] = se2.transport(z[c][back], cov[back])
     Q[lo[c] + 1] = cov
     keys = np.nonzero(key)[0]
     start = keys[np.searchsorted(keys, np.arange(n), side="right") - 1]
@@ -135,7 +134,7 @@ def reduce_graph(graph, dead_reckoning, max_heading_variance: float = MAX_HEADIN
     start = keys[np.searchsorted(keys, np.arange(n), side="right") - 1]
     end = keys[np.minimum(np.searchsorted(keys, np.arange(n), side="left"), len(keys) - 1)]
     D = se2.between(dead[start], dead)
-    C = _transport(D, Q)
+    C = se2.transport(D, Q)
     C[key] = 0.0
     S = np.cumsum(C, axis=0)
     S = S - S[start]                              # cumulative within each chain, zero at its start
@@ -145,10 +144,10 @@ def reduce_graph(graph, dead_reckoning, max_heading_variance: float = MAX_HEADIN
     ka, kb = ka[folded], kb[folded]
     Zf = se2.between(dead[ka], dead[kb])
     # S at kb must include its own last step: C[kb] was zeroed (kb is a key vertex), add it back
-    last = _transport(se2.between(dead[ka], dead[kb]), Q[kb])
+    last = se2.transport(se2.between(dead[ka], dead[kb]), Q[kb])
     Sv = S[np.maximum(kb - 1, 0)] + last
     Sv[kb - 1 == ka] = last[kb - 1 == ka]
-    Ainv = _adjoint(se2.inverse(Zf))
+    Ainv = se2.adjoint(se2.inverse(Zf))
     cov_f = Ainv @ Sv @ np.transpose(Ainv, (0, 2, 1))
     Sfull = S.copy()
     Sfull[kb] = Sv                                # S of the chain ending at kb, used by expand()
