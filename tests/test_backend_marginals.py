@@ -104,3 +104,30 @@ def test_marginals_are_calibrated_when_the_noise_follows_the_edge_models():
     assert np.mean(raw) == pytest.approx(3.0 - np.mean(lev), abs=0.3)
     assert np.mean(lev) > 0.5  # a chain's edges explain much of their own residual
     assert 2.7 < np.mean(std) < 3.3, np.mean(std)
+
+
+def test_clique_joints_equal_gtsams_marginals_on_a_graph_with_loops():
+    """Every node's covariance and every edge's joint covariance, recovered clique by clique from the Bayes
+    tree, are GTSAM's own ``marginalCovariance`` / ``jointMarginalCovariance`` (a chain with 25 random loop
+    closures, so that the tree has deep branches and wide separators)."""
+    import gtsam
+
+    rng = np.random.default_rng(3)
+    n = 80
+    steps = [[1.0, 0.0, 0.3 * np.sin(0.2 * k)] for k in range(n - 1)]
+    g = _chain(np.zeros(3), steps, [np.diag([0.03 ** 2, 0.02 ** 2, 0.01 ** 2])] * (n - 1))
+    for _ in range(25):
+        i, j = sorted(int(x) for x in rng.choice(n, 2, replace=False))
+        z = se2.compose(se2.between(g.nodes[i], g.nodes[j]), rng.normal(0, [0.05, 0.05, 0.02]))
+        g.add_edge(i, j, z, np.diag([0.05 ** 2, 0.05 ** 2, 0.02 ** 2]), "loop")
+    res = optimize(g, BackendConfig(kernel="none"))
+    m = GraphMarginals(g, res.poses)
+    ref = gtsam.Marginals(m.fg, m.values)
+    body = m.covariances("body")
+    for k in range(n):
+        want = ref.marginalCovariance(k)
+        np.testing.assert_allclose(body[k], want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+    for e in g.edges:
+        j = ref.jointMarginalCovariance(gtsam.KeyVector([e.i, e.j]))
+        want = np.block([[j.at(e.i, e.i), j.at(e.i, e.j)], [j.at(e.j, e.i), j.at(e.j, e.j)]])
+        np.testing.assert_allclose(m.joint(e.i, e.j), want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
