@@ -34,8 +34,10 @@
    groups that the χ² stages left out (the heavy tail of real residuals, which the set's scale s
    cuts off) are taken back, each only when a χ² increment test agrees (:func:`_evidence_step`).
 7. Polish: the chosen candidate's own cost on the full graph (least squares on its set, or the robust
-   kernel for the robust candidate), from the expanded folded solution, so the answer is that cost's
-   optimum and not its first-order folded approximation.
+   kernel for the robust candidate, on every loop closure the evidence step did not veto), from the
+   expanded folded solution, so the answer is that cost's optimum and not its first-order folded
+   approximation. Step 6 changes which loop closures enter the chosen cost, never the cost itself: a
+   candidate chosen for its heavy-tailed kernel keeps it.
 
 Per-edge gates are family-wise: with L loop closures a 1 − α/L quantile wrongly rejects α = 1 % of an
 inlier in expectation, so the rule is the same for 200 loop closures as for 3000.
@@ -121,15 +123,21 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig(),
 
         labels_e = loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
         evidence = admitted_groups(graph, ids, p0, lc_index, labels_e, among=accepted)
+    robust = chosen == "robust"
+    inside = np.ones(L, dtype=bool)  # the loop closures in the robust candidate's cost
     if evidence is not None:
-        accepted, kp, chosen = _evidence_step(folded, kp, accepted, evidence, s, chosen)
+        before = accepted
+        accepted, kp, chosen = _evidence_step(folded, kp, accepted, evidence, s, chosen, rescue=not robust)
+        # out of the kernel's cost: every member of a group the veto dropped (the group is the unit);
+        # groups the evidence did not judge (no trusted member) stay, weighed by the kernel
+        inside = ~np.isin(labels_e, labels_e[before & ~accepted])
         poses = folded.R.expand(kp)
     if chosen == "evidence" or len(folded.R.key) < len(ids):
-        poses, accepted = _polish(folded, graph, ids, poses, lc_index, accepted, chosen == "robust", cfg.kernel)
+        poses, accepted = _polish(folded, graph, ids, poses, lc_index, accepted, robust, cfg.kernel, inside)
     return Verified(poses, accepted, folded.iterations, s, labels, dropped, chosen)
 
 
-def _evidence_step(folded, kp, accepted, admitted, s: float, chosen: str):
+def _evidence_step(folded, kp, accepted, admitted, s: float, chosen: str, rescue: bool = True):
     """Step 6 (``admitted``: the loop closures of the admitted groups): (accepted, key poses, chosen).
 
     Veto: the accepted loop closures outside the admitted groups are dropped when they are inconsistent
@@ -137,9 +145,10 @@ def _evidence_step(folded, kp, accepted, admitted, s: float, chosen: str):
     χ²_{3k}(1 − α) · s (k of them, s the set's scale, as for every gate here). Rescue: members of admitted
     groups that the χ² stages left out join when the rest accepts them under
     the stated noise — adding them raises the total χ² by at most χ²_{3k}(1 − α) (the gate never wider
-    than the stated model; they already carry the evidence's independent vote)."""
+    than the stated model; they already carry the evidence's independent vote). No rescue
+    (``rescue`` False) for the robust candidate: its kernel already weighs every loop closure."""
     drop = accepted & ~admitted
-    add = admitted & ~accepted
+    add = admitted & ~accepted if rescue else np.zeros_like(accepted)
     if not drop.any() and not add.any():
         return accepted, kp, chosen
     kp0 = kp
@@ -160,21 +169,26 @@ def _evidence_step(folded, kp, accepted, admitted, s: float, chosen: str):
     return (accepted, kp, "evidence") if changed else (accepted, kp0, chosen)
 
 
-def _polish(folded, graph, ids, poses, lc_index, accepted, robust: bool, kernel: str):
+def _polish(folded, graph, ids, poses, lc_index, accepted, robust: bool, kernel: str, inside=None):
     """The chosen candidate's own cost on the full graph, from the expanded solution: folding is exact
     only to first order, and this removes its centimetres. Least squares on odometry + the accepted loop
-    closures for the gated candidates; the robust kernel on all loop closures for the robust one (its
-    trusted set re-read at the result). Warm-started, it takes a few iterations."""
+    closures for the gated candidates; the robust kernel on the loop closures in ``inside`` (default all;
+    the evidence step leaves out the groups it vetoed) for the robust one, its trusted set re-read at the result. The evidence step
+    changes the candidate's set, never its cost. Warm-started, it takes a few iterations."""
     from .solve import FactorBank, to_values, values_to_array, whitened_residual2
 
     bank = FactorBank(graph)
-    subset = None if robust else np.sort(np.concatenate([np.nonzero(bank.odometry)[0], lc_index[accepted]]))
+    inside = np.ones(len(lc_index), dtype=bool) if inside is None else inside
+    if not robust:
+        inside = accepted
+    subset = np.sort(np.concatenate([np.nonzero(bank.odometry)[0], lc_index[inside]]))
     fg, _ = bank.factor_graph(ids[0], folded.R.dead[0], kernel if robust else "none", subset=subset)
     res, it = _lm(fg, to_values(ids, poses))
     folded.iterations += it
     poses = values_to_array(res)
     if robust:
         accepted, _ = _trusted_scale(whitened_residual2(graph, ids, poses, lc_index), kernel)
+        accepted &= inside
     return poses, accepted
 
 
