@@ -173,7 +173,7 @@ def pipeline_study(graph_path: Path, n: int) -> dict:
 
 
 REAL_METHODS = ["none", "huber", "cauchy", "tukey", "geman_mcclure", "dcs", "gnc-tls-auto", "screened", "verified"]
-QUICK_REAL_METHODS = ["none", "cauchy", "dcs", "screened", "verified"]  # GNC: minutes per solve on M3500
+QUICK_REAL_METHODS = ["none", "cauchy", "dcs", "gnc-tls-auto", "screened", "verified"]  # --gnc: the fixed-threshold GNCs
 OURS = "verified"
 
 
@@ -292,7 +292,7 @@ def print_real(rows: dict, methods) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="fewer kernels and outlier levels, no GNC")
+    ap.add_argument("--quick", action="store_true", help="fewer kernels and outlier levels (part 4: GNC only with its automatic threshold)")
     ap.add_argument("--skip-gnc", action="store_true", help="leave GNC out of the M3500 table (minutes each)")
     ap.add_argument("--no-curves", action="store_true")
     ap.add_argument("--repeats", type=int, default=5)
