@@ -91,3 +91,21 @@ def test_answer_is_the_least_squares_optimum_of_its_accepted_set(laps):
     l2 = solve.solve(sub, solve.parse_method("none"))
     assert l2.ids == ours.ids
     np.testing.assert_allclose(ours.poses, l2.poses, atol=1e-4)
+
+
+def test_real_place_recognition_graph_keeps_the_robust_kernel(shared_data):
+    """Bovisa06 as given (real BoW loop closures, GPS truth of every 10th pose): the robust candidate wins
+    there, and the evidence step vetoes a group of it; the answer keeps the candidate's Cauchy cost on the
+    rest (least squares on its trusted set alone is 1.3× worse against the GPS), so it is within 1.1× of
+    Cauchy on every loop closure."""
+    from rsm_graph.io.g2o import read_graph
+    from rsm_graph.study.ground_truth import common, read_ground_truth, remap_ids
+
+    pg = shared_data / "posegraph" / "rrr-bovisa"
+    graph = read_graph(pg / "Bovisa06_odometry_bow_tr.g2o")
+    gps = remap_ids(read_ground_truth(pg / "Bovisa06_GT_GPS.g2o"), 10)
+    err = {}
+    for name in ("cauchy", "verified"):
+        sol = solve.solve(graph, solve.parse_method(name))
+        err[name] = ate(*common(sol.ids, sol.poses, gps)).rmse
+    assert err["verified"] <= 1.1 * err["cauchy"], err
