@@ -88,3 +88,26 @@ def test_graph_without_true_loop_closures_stays_dead_reckoning():
     assert ate(ours.poses, truth).rmse <= 1.1 * ate(dead, truth).rmse
     l2 = solve.solve(c.graph, solve.parse_method("none"))
     assert ate(l2.poses, truth).rmse > 1.5 * ate(dead, truth).rmse  # the wrong groups do bend least squares
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_groups_without_an_accepted_member_are_judged_after_the_others(seed):
+    """admitted_tiers: the first verdict is the one without the later groups; the true groups left out of
+    ``among`` (e.g. cut off by a χ² stage) are admitted in the second tier, the aliasing groups in neither."""
+    from rsm_graph.study.evidence import admitted_tiers
+
+    graph, _ = square_laps(laps=3, side=10, seed=seed)
+    c = inject(graph, parse_specs("aliasing:20", group_size=5, window=20, spacing=2), seed=seed)
+    lc = np.nonzero(~c.graph.odometry_mask())[0]
+    ids, dead = spanning_tree_poses(c.graph)
+    cfg = VerifyConfig()
+    labels = loop_closure_groups(c.graph, lc, cfg.group_radius, (ids, dead), cfg.group_gate)
+    wrong = c.is_outlier[lc]
+    true_groups = np.unique(labels[~wrong])
+    left_out = np.isin(labels, true_groups[::3])       # a third of the true groups has no member in `among`
+    among = ~left_out
+    first, second = admitted_tiers(c.graph, ids, dead, lc, labels, among=among, later=True)
+    np.testing.assert_array_equal(first, admitted_groups(c.graph, ids, dead, lc, labels, among=among))
+    assert left_out.any() and second[left_out].all() and not second[~left_out].any()
+    assert first[~wrong & ~left_out].all()
+    assert not (first | second)[wrong].any()

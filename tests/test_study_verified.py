@@ -109,3 +109,17 @@ def test_real_place_recognition_graph_keeps_the_robust_kernel(shared_data):
         sol = solve.solve(graph, solve.parse_method(name))
         err[name] = ate(*common(sol.ids, sol.poses, gps)).rmse
     assert err["verified"] <= 1.1 * err["cauchy"], err
+
+
+def test_lone_real_loop_closures_cut_off_by_the_scale_are_taken_back(shared_data):
+    """intel + 100 aliasing loop closures: intel's real residuals have a heavy tail (r² up to 40× their
+    median), so the χ² stages at the set's own scale cut off two lone real loop closures that no accepted
+    neighbour vouches for; judged by the evidence after the rest, they come back, and no wrong one does."""
+    from rsm_graph.io.g2o import read_graph
+
+    graph = read_graph(shared_data / "posegraph" / "sesync" / "intel.g2o")
+    c = inject(graph, parse_specs("aliasing:100"), seed=0)
+    ours = solve.solve(c.graph, solve.parse_method("verified"))
+    wrong = c.is_outlier[ours.lc_index]
+    assert ours.lc_accepted[~wrong].all()
+    assert not ours.lc_accepted[wrong].any()

@@ -61,21 +61,35 @@ def admitted_groups(graph, ids, dead, lc_index, labels, among=None) -> np.ndarra
     when the odometry is not one chain. ``labels``: group of each loop closure (positions in
     ``lc_index``); ``among`` (L,) bool: only the groups with a member in it are candidates, represented by
     those members (e.g. the loop closures a χ² stage accepted; default all)."""
+    tiers = admitted_tiers(graph, ids, dead, lc_index, labels, among)
+    return None if tiers is None else tiers[0]
+
+
+def admitted_tiers(graph, ids, dead, lc_index, labels, among=None, later: bool = False):
+    """(first, second) (L,) bool masks, or None when the odometry is not one chain: ``first`` as
+    :func:`admitted_groups`; ``second`` (with ``later``): the groups with no member in ``among``, judged
+    by all their members after the first ones and conditioned on those admitted (so the first verdict
+    is the same with or without them)."""
     ids = np.asarray(ids)
     G = chain_covariance(graph, ids, dead)
     if G is None or not len(lc_index):
         return None
     L = len(lc_index)
     among = np.ones(L, dtype=bool) if among is None else np.asarray(among, dtype=bool)
-    if not among.any():
-        return np.zeros(L, dtype=bool)
+    rest = ~np.isin(labels, labels[among]) if later else np.zeros(L, dtype=bool)
+    if not among.any() and not rest.any():
+        return np.zeros(L, dtype=bool), np.zeros(L, dtype=bool)
     ij, z, info = graph.arrays()
-    reps = lc_index[_representatives(labels, ij[lc_index], among)]
+    reps1 = lc_index[_representatives(labels, ij[lc_index], among)]
+    reps = np.concatenate([reps1, lc_index[_representatives(labels, ij[lc_index], rest)]])
     model = _Joint(G, dead, np.searchsorted(ids, ij[reps]), z[reps], info[reps])
     span = np.ptp(dead[:, :2], axis=0)
     log_v = float(np.log(np.prod(np.maximum(span, 1.0)) * 2 * np.pi))
-    chosen = model.greedy(np.arange(len(reps)), log_v)
-    return np.isin(labels, labels[np.searchsorted(lc_index, reps[chosen])])
+    out = []
+    for rows in (np.arange(len(reps1)), np.arange(len(reps1), len(reps))):
+        chosen = model.greedy(rows, log_v) if len(rows) else np.zeros(0, dtype=int)
+        out.append(np.isin(labels, labels[np.searchsorted(lc_index, reps[chosen])]))
+    return out[0], out[1]
 
 
 def _representatives(labels, ij, among) -> np.ndarray:
@@ -83,6 +97,8 @@ def _representatives(labels, ij, among) -> np.ndarray:
     in ``among``."""
     out = []
     key = ij.min(axis=1)
+    if not among.any():
+        return np.zeros(0, dtype=int)
     for g in np.unique(labels[among]):
         members = np.nonzero((labels == g) & among)[0]
         out.append(members[np.argsort(key[members])[len(members) // 2]])

@@ -32,7 +32,9 @@
    odometry noise lets the odometry bend to fit it; the Bayes factor pays for that freedom (Occam
    factor). Accepted loop closures outside the admitted groups are dropped, and members of admitted
    groups that the χ² stages left out (the heavy tail of real residuals, which the set's scale s
-   cuts off) are taken back, each only when a χ² increment test agrees (:func:`_evidence_step`).
+   cuts off) are taken back, each only when a χ² increment test agrees (:func:`_evidence_step`); so
+   are the members of groups with no accepted member at all, judged after the others and conditioned
+   on them (a lone real loop closure the scale s cut off has no accepted neighbour to vouch for it).
 7. Polish: the chosen candidate's own cost on the full graph (least squares on its set, or the robust
    kernel for the robust candidate, on every loop closure the evidence step did not veto), from the
    expanded folded solution, so the answer is that cost's optimum and not its first-order folded
@@ -117,17 +119,18 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig(),
               if cfg.check_rounds > 0 else np.arange(L))
     accepted, kp, dropped = _group_check(folded, kp, accepted, labels, s)
     poses = folded.R.expand(kp)
-    evidence = None
+    tiers = None
     if cfg.evidence:
-        from .evidence import admitted_groups
+        from .evidence import admitted_tiers
 
         labels_e = loop_closure_groups(graph, lc_index, cfg.group_radius, (ids, p0), cfg.group_gate)
-        evidence = admitted_groups(graph, ids, p0, lc_index, labels_e, among=accepted)
+        tiers = admitted_tiers(graph, ids, p0, lc_index, labels_e, among=accepted, later=True)
     robust = chosen == "robust"
     inside = np.ones(L, dtype=bool)  # the loop closures in the robust candidate's cost
-    if evidence is not None:
-        before = accepted
-        accepted, kp, chosen = _evidence_step(folded, kp, accepted, evidence, s, chosen, rescue=not robust)
+    if tiers is not None:
+        before, (evidence, later) = accepted, tiers
+        accepted, kp, chosen = _evidence_step(folded, kp, accepted, evidence, s, chosen,
+                                              rescue=None if robust else evidence | later)
         # out of the kernel's cost: every member of a group the veto dropped (the group is the unit);
         # groups the evidence did not judge (no trusted member) stay, weighed by the kernel
         inside = ~np.isin(labels_e, labels_e[before & ~accepted])
@@ -137,18 +140,21 @@ def verified_solve(graph, ids, p0, lc_index, cfg: VerifyConfig = VerifyConfig(),
     return Verified(poses, accepted, folded.iterations, s, labels, dropped, chosen)
 
 
-def _evidence_step(folded, kp, accepted, admitted, s: float, chosen: str, rescue: bool = True):
-    """Step 6 (``admitted``: the loop closures of the admitted groups): (accepted, key poses, chosen).
+def _evidence_step(folded, kp, accepted, admitted, s: float, chosen: str, rescue=None):
+    """Step 6 (``admitted``: the loop closures of the groups with an accepted member that are admitted;
+    ``rescue``: those that may be taken back, None for none): (accepted, key poses, chosen).
 
     Veto: the accepted loop closures outside the admitted groups are dropped when they are inconsistent
     with the rest — dropping them lowers the total χ² of the least-squares solution by more than
     χ²_{3k}(1 − α) · s (k of them, s the set's scale, as for every gate here). Rescue: members of admitted
     groups that the χ² stages left out join when the rest accepts them under
     the stated noise — adding them raises the total χ² by at most χ²_{3k}(1 − α) (the gate never wider
-    than the stated model; they already carry the evidence's independent vote). No rescue
-    (``rescue`` False) for the robust candidate: its kernel already weighs every loop closure."""
+    than the stated model; they already carry the evidence's independent vote). The groups without an
+    accepted member are judged after the others (:func:`rsm_graph.study.evidence.admitted_tiers`), so
+    they can be taken back but never change the veto. No rescue for the robust candidate: its kernel
+    already weighs every loop closure."""
     drop = accepted & ~admitted
-    add = admitted & ~accepted if rescue else np.zeros_like(accepted)
+    add = np.zeros_like(accepted) if rescue is None else rescue & ~accepted
     if not drop.any() and not add.any():
         return accepted, kp, chosen
     kp0 = kp
