@@ -91,3 +91,35 @@ def test_answer_is_the_least_squares_optimum_of_its_accepted_set(laps):
     l2 = solve.solve(sub, solve.parse_method("none"))
     assert l2.ids == ours.ids
     np.testing.assert_allclose(ours.poses, l2.poses, atol=1e-4)
+
+
+def test_real_place_recognition_graph_keeps_the_robust_kernel(shared_data):
+    """Bovisa06 as given (real BoW loop closures, GPS truth of every 10th pose): the robust candidate wins
+    there, and the evidence step vetoes a group of it; the answer keeps the candidate's Cauchy cost on the
+    rest (least squares on its trusted set alone is 1.3× worse against the GPS), so it is within 1.1× of
+    Cauchy on every loop closure."""
+    from rsm_graph.io.g2o import read_graph
+    from rsm_graph.study.ground_truth import common, read_ground_truth, remap_ids
+
+    pg = shared_data / "posegraph" / "rrr-bovisa"
+    graph = read_graph(pg / "Bovisa06_odometry_bow_tr.g2o")
+    gps = remap_ids(read_ground_truth(pg / "Bovisa06_GT_GPS.g2o"), 10)
+    err = {}
+    for name in ("cauchy", "verified"):
+        sol = solve.solve(graph, solve.parse_method(name))
+        err[name] = ate(*common(sol.ids, sol.poses, gps)).rmse
+    assert err["verified"] <= 1.1 * err["cauchy"], err
+
+
+def test_lone_real_loop_closures_cut_off_by_the_scale_are_taken_back(shared_data):
+    """intel + 100 aliasing loop closures: intel's real residuals have a heavy tail (r² up to 40× their
+    median), so the χ² stages at the set's own scale cut off two lone real loop closures that no accepted
+    neighbour vouches for; judged by the evidence after the rest, they come back, and no wrong one does."""
+    from rsm_graph.io.g2o import read_graph
+
+    graph = read_graph(shared_data / "posegraph" / "sesync" / "intel.g2o")
+    c = inject(graph, parse_specs("aliasing:100"), seed=0)
+    ours = solve.solve(c.graph, solve.parse_method("verified"))
+    wrong = c.is_outlier[ours.lc_index]
+    assert ours.lc_accepted[~wrong].all()
+    assert not ours.lc_accepted[wrong].any()
