@@ -66,6 +66,32 @@ def test_after_a_weak_first_match_the_second_guess_is_matched():
     assert len(calls) == 2 and decision.action == "keep" and match.inlier_ratio == 0.7
 
 
+def _recording_matcher(outcomes):
+    calls = []
+
+    def match(guess, initial_search=None):
+        calls.append((np.asarray(guess, dtype=float), initial_search))
+        return outcomes[min(len(calls), len(outcomes)) - 1]
+
+    return match, calls
+
+
+def test_the_fallback_guess_is_searched_only_when_every_match_from_the_guesses_failed():
+    # the odometry's guess (0.9 rad off) finds nothing the edge policy keeps; the robot's last motion
+    # repeated (the fallback) finds the scan; a match far from a tight odometry prior must then overrule it
+    cfg = load_config()
+    prior, prior_cov = np.array([0.0, 0.0, 0.9]), np.diag([1e-4, 1e-4, 1e-3])
+    failed, found = _fake_match(0.7, 0.3), _fake_match(0.0, 0.9)
+    match, calls = _recording_matcher([failed, found, failed])
+    m, decision = best_match([prior], match, cfg, prior, prior_cov, fallback=np.zeros(3))
+    assert calls[1][1] == "always" and np.allclose(calls[1][0], 0.0)
+    assert decision.action == "keep" and m is found
+    # a kept match from the guesses: the fallback is not matched
+    match, calls = _recording_matcher([_fake_match(0.9, 0.8)])
+    best_match([prior], match, cfg, prior, prior_cov, fallback=np.zeros(3))
+    assert len(calls) == 1
+
+
 @pytest.fixture(scope="module")
 def office_log(tmp_path_factory):
     from rsm_graph.sim.simulate import SimConfig, simulate

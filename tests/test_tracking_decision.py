@@ -147,10 +147,12 @@ def _office(duration=8.0):
     return log, to_scans(log), log.laser_truth(), laser_pose(log.odom, log.lidar)
 
 
-@pytest.mark.parametrize("clock", [True, False])
-def test_pipeline_follows_clear_scans_through_an_odometry_glitch(clock):
+@pytest.mark.parametrize("clock, glitch_deg", [(True, 60), (False, 60), (False, 120)])
+def test_pipeline_follows_clear_scans_through_an_odometry_glitch(clock, glitch_deg):
     # with a clock the glitched step contradicts the constant-velocity prediction and is no prior; without
-    # one (stamps all equal) the scans must overrule it on their own evidence
+    # one (stamps all equal) the scans must overrule it on their own evidence. A glitch of 120° is beyond
+    # the matcher's search window (0.6 rad) around the odometry's guess: every match from it fails, and
+    # the robot's last motion repeated is the hypothesis that finds the scan
     import dataclasses
 
     from rsm_graph.io.scan import with_odom
@@ -158,7 +160,7 @@ def test_pipeline_follows_clear_scans_through_an_odometry_glitch(clock):
 
     log, scans, truth, odom = _office()
     inc = se2.between(odom[:-1], odom[1:])
-    inc[39, 2] += np.radians(60)  # the wheel odometry turns 60° in one step at scan 40
+    inc[39, 2] += np.radians(glitch_deg)  # the wheel odometry turns too far in one step at scan 40
     glitched = [odom[0]]
     for d in inc:
         glitched.append(se2.compose(glitched[-1], d))

@@ -100,9 +100,11 @@ class Tracker:
                                                                      self.poses, self.cfg)
             span = self.motion.span_prediction(odom, self.poses, self.cfg) if plausible is not False else None
             reasons = []
+            cv = self.motion.constant_velocity(scan.stamp, self.poses, any_interval=True)
+            fallback = None if cv is None else se2.between(self.poses[-1], cv)
             match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, weights, **kw),
                                          self.cfg, prior, prior_cov, self.stats.prior_choices, plausible, span,
-                                         reasons)
+                                         reasons, fallback)
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -201,7 +203,7 @@ class Tracker:
 
 
 def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict | None = None,
-               plausible: bool = True, span=None, reasons: list | None = None):
+               plausible: bool = True, span=None, reasons: list | None = None, fallback=None):
     """(MatchResult, EdgeDecision) of the match taken among those started from ``guesses`` (best first):
     ``match(guess, initial_search=None)`` matches the scan from one guess, ``config`` is the PipelineConfig
     (matcher, edge policy, motion prior), ``prior`` / ``prior_cov`` the odometry's prediction of kf_T_scan
@@ -209,7 +211,9 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
     ``plausible`` (it contradicts the constant-velocity prediction) counts only where the candidates
     corroborate it (:func:`~rsm_graph.tracking.decision.corroborated`); ``span`` the odometry's
     (prediction, covariance) over the span it has been followed (:meth:`.MotionPrior.span_prediction`);
-    ``reasons`` gets the decision's reason appended. A prior that is ``plausible`` (True: checked against
+    ``reasons`` gets the decision's reason appended; ``fallback`` a guess of kf_T_scan that does not come
+    from the odometry (the robot's last step repeated, at any interval), matched with the search only when
+    the edge policy dropped every match from ``guesses``. A prior that is ``plausible`` (True: checked against
     the constant-velocity prediction and agreeing) is seconded by that second motion model and cannot be
     overruled.
 
@@ -238,6 +242,16 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
         tried.append((m, decision))
         if best is None or (decision.action != "drop" and
                             (best[1].action == "drop" or m.inlier_ratio > best[0].inlier_ratio)):
+            best = (m, decision)
+    if fallback is not None and best is not None and best[1].action == "drop" and \
+            not any(np.allclose(fallback, g, atol=1e-3) for g in guesses):
+        # every match from the guesses failed: where the odometry jumped by more than the search window,
+        # matching from it cannot find the scan, so the robot's last motion is a second, independent
+        # hypothesis (the choice below still holds it to the motion prior)
+        m = match(fallback, initial_search="always")
+        decision = _decide(m, config)
+        tried.append((m, decision))
+        if decision.action != "drop":
             best = (m, decision)
     if prior is not None and plausible is False and not corroborated(_candidates(tried), prior, prior_cov,
                                                                 config.motion_prior):
