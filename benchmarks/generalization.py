@@ -19,7 +19,8 @@ Logs (one table row per log and loop setting; the baseline is the log's odometry
 * ``wean/K`` (CMU Wean Hall, five runs) and ``neato`` (a ROS 2 bag): no ground-truth poses; scored by
   the agreement of the run's map with the reference map after one rigid alignment
   (``benchmarks/map_agreement.py``: fraction of occupied cells within 0.2 m, higher is better), and by
-  jumps the odometry does not have.
+  jumps the odometry does not have; such a jump is the odometry's (``ref_events``) where the reference
+  map fits the scan placed by the estimate better than placed by the odometry (:func:`map_events`).
 
 Catastrophic event: within 5 s (one scan step on logs without a clock), the estimate's motion departs
 from the reference's by more than 10° or 1 m. Where the odometry departs from the reference the same
@@ -128,6 +129,32 @@ def relation_events(stamps, est, odom, relations) -> tuple[list, list]:
         if stamps[a[k]] - last[w] > WINDOW_S:  # relations overlapping in time describe one event
             out[w].append(Jump(int(a[k]), int(b[k]), float(stamps[b[k]]), float(t[k]), float(r[k])))
         last[w] = stamps[a[k]]
+    return out
+
+
+def map_events(scans, est, odom, found, reference_points, alignment) -> tuple[list, list]:
+    """(events, reference's events) of a log scored by its map, where the odometry is the only motion
+    reference: a jump of the estimate against the odometry (``found``) is the odometry's when the reference
+    map says so, i.e. when the window's last scan, placed by the estimate, has more of its points within
+    0.2 m of the reference map's occupied cells than placed where the odometry's motion over the window
+    puts it from the estimate's pose at the window's start (``alignment``: the run's map to the reference,
+    as :func:`map_agreement.agreement` returns it)."""
+    from scipy.spatial import cKDTree
+
+    from rsm_graph import se2
+
+    ref = reference_points * np.array([1.0, -1.0]) if alignment["mirrored"] else reference_points
+    tree = cKDTree(ref)
+    to_ref = np.asarray(alignment["alignment"], dtype=float)
+
+    def fit(pose, scan):
+        d, _ = tree.query(se2.transform_points(se2.compose(to_ref, pose), scan.points()))
+        return float(np.mean(d <= 0.2)) if len(d) else 0.0
+
+    out = ([], [])
+    for e in found:
+        by_odometry = se2.compose(est[e.start], se2.between(odom[e.start], odom[e.end]))
+        out[1 if fit(est[e.end], scans[e.end]) > fit(by_odometry, scans[e.end]) else 0].append(e)
     return out
 
 
@@ -248,7 +275,7 @@ def run_job(job) -> dict:
 
         m = agreement(run_map_points(scans, est), ref)
         mo = agreement(run_map_points(scans, odom), ref)
-        evs, refs = jumps(odom, est, st, WINDOW_S, MAX_XY, MAX_DEG), []
+        evs, refs = map_events(scans, est, odom, jumps(odom, est, st, WINDOW_S, MAX_XY, MAX_DEG), ref, m)
         row.update(metric="map agree", error=m["fraction"], odom_error=mo["fraction"], mirrored=m["mirrored"])
     row.update(events=len(evs), ref_events=len(refs), event_list=_events_json(evs),
                ref_event_list=_events_json(refs))
