@@ -100,11 +100,9 @@ class Tracker:
                                                                      self.poses, self.cfg)
             span = self.motion.span_prediction(odom, self.poses, self.cfg) if plausible is not False else None
             reasons = []
-            cv = self.motion.constant_velocity(scan.stamp, self.poses, any_interval=True)
-            fallback = None if cv is None else se2.between(self.poses[-1], cv)
             match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, weights, **kw),
                                          self.cfg, prior, prior_cov, self.stats.prior_choices, plausible, span,
-                                         reasons, fallback)
+                                         reasons, self._last_motion(scan.stamp))
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -135,6 +133,11 @@ class Tracker:
         if decision is not None:
             self.stats.nonkeyframe_actions[decision.action] += 1
         return None
+
+    def _last_motion(self, stamp):
+        """kf_T_scan if the robot repeated its last motion (at any interval), or None."""
+        cv = self.motion.constant_velocity(stamp, self.poses, any_interval=True)
+        return None if cv is None else se2.between(self.poses[-1], cv)
 
     def _points(self, scan, odom) -> np.ndarray:
         """The scan's preprocessed points, de-skewed when its sweep has a duration."""
@@ -243,16 +246,7 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
         if best is None or (decision.action != "drop" and
                             (best[1].action == "drop" or m.inlier_ratio > best[0].inlier_ratio)):
             best = (m, decision)
-    if fallback is not None and best is not None and best[1].action == "drop" and \
-            not any(np.allclose(fallback, g, atol=1e-3) for g in guesses):
-        # every match from the guesses failed: where the odometry jumped by more than the search window,
-        # matching from it cannot find the scan, so the robot's last motion is a second, independent
-        # hypothesis (the choice below still holds it to the motion prior)
-        m = match(fallback, initial_search="always")
-        decision = _decide(m, config)
-        tried.append((m, decision))
-        if decision.action != "drop":
-            best = (m, decision)
+    best = _fallback(fallback, guesses, match, config, best, tried)
     if prior is not None and plausible is False and not corroborated(_candidates(tried), prior, prior_cov,
                                                                 config.motion_prior):
         prior = prior_cov = None
@@ -270,6 +264,20 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
             return best[0], edge_policy.EdgeDecision("drop", None, "contradicts the motion prior")
         return best
     return tried[choice.index]
+
+
+def _fallback(fallback, guesses, match, config, best, tried):
+    """``best`` after matching ``fallback`` with the search where every match from ``guesses`` failed (the
+    edge policy dropped them all): where the odometry jumped by more than the search window, matching from
+    it cannot find the scan, so the robot's last motion is a second, independent hypothesis (the choice
+    still holds it to the motion prior). The match is appended to ``tried``."""
+    if fallback is None or best is None or best[1].action != "drop" or \
+            any(np.allclose(fallback, g, atol=1e-3) for g in guesses):
+        return best
+    m = match(fallback, initial_search="always")
+    decision = _decide(m, config)
+    tried.append((m, decision))
+    return (m, decision) if decision.action != "drop" else best
 
 
 def _decide(m, config):
