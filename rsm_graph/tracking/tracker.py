@@ -102,7 +102,7 @@ class Tracker:
             reasons = []
             match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, weights, **kw),
                                          self.cfg, prior, prior_cov, self.stats.prior_choices, plausible, span,
-                                         reasons)
+                                         reasons, self._last_motion(scan.stamp))
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -133,6 +133,11 @@ class Tracker:
         if decision is not None:
             self.stats.nonkeyframe_actions[decision.action] += 1
         return None
+
+    def _last_motion(self, stamp):
+        """kf_T_scan if the robot repeated its last motion (at any interval), or None."""
+        cv = self.motion.constant_velocity(stamp, self.poses, any_interval=True)
+        return None if cv is None else se2.between(self.poses[-1], cv)
 
     def _points(self, scan, odom) -> np.ndarray:
         """The scan's preprocessed points, de-skewed when its sweep has a duration."""
@@ -201,7 +206,7 @@ class Tracker:
 
 
 def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict | None = None,
-               plausible: bool = True, span=None, reasons: list | None = None):
+               plausible: bool = True, span=None, reasons: list | None = None, fallback=None):
     """(MatchResult, EdgeDecision) of the match taken among those started from ``guesses`` (best first):
     ``match(guess, initial_search=None)`` matches the scan from one guess, ``config`` is the PipelineConfig
     (matcher, edge policy, motion prior), ``prior`` / ``prior_cov`` the odometry's prediction of kf_T_scan
@@ -209,7 +214,9 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
     ``plausible`` (it contradicts the constant-velocity prediction) counts only where the candidates
     corroborate it (:func:`~rsm_graph.tracking.decision.corroborated`); ``span`` the odometry's
     (prediction, covariance) over the span it has been followed (:meth:`.MotionPrior.span_prediction`);
-    ``reasons`` gets the decision's reason appended. A prior that is ``plausible`` (True: checked against
+    ``reasons`` gets the decision's reason appended; ``fallback`` a guess of kf_T_scan that does not come
+    from the odometry (the robot's last step repeated, at any interval), matched with the search only when
+    the edge policy dropped every match from ``guesses``. A prior that is ``plausible`` (True: checked against
     the constant-velocity prediction and agreeing) is seconded by that second motion model and cannot be
     overruled.
 
@@ -239,6 +246,7 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
         if best is None or (decision.action != "drop" and
                             (best[1].action == "drop" or m.inlier_ratio > best[0].inlier_ratio)):
             best = (m, decision)
+    best = _fallback(fallback, guesses, match, config, best, tried)
     if prior is not None and plausible is False and not corroborated(_candidates(tried), prior, prior_cov,
                                                                 config.motion_prior):
         prior = prior_cov = None
@@ -256,6 +264,20 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
             return best[0], edge_policy.EdgeDecision("drop", None, "contradicts the motion prior")
         return best
     return tried[choice.index]
+
+
+def _fallback(fallback, guesses, match, config, best, tried):
+    """``best`` after matching ``fallback`` with the search where every match from ``guesses`` failed (the
+    edge policy dropped them all): where the odometry jumped by more than the search window, matching from
+    it cannot find the scan, so the robot's last motion is a second, independent hypothesis (the choice
+    still holds it to the motion prior). The match is appended to ``tried``."""
+    if fallback is None or best is None or best[1].action != "drop" or \
+            any(np.allclose(fallback, g, atol=1e-3) for g in guesses):
+        return best
+    m = match(fallback, initial_search="always")
+    decision = _decide(m, config)
+    tried.append((m, decision))
+    return (m, decision) if decision.action != "drop" else best
 
 
 def _decide(m, config):
