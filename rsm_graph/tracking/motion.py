@@ -21,12 +21,17 @@ class MotionPrior:
         self.recent: list = []  # (stamp, keyframe, kf_T_scan or None if unmatched) of the last two scans
         self.anchor = None  # (keyframe, kf_T_scan, odometry) of the scan where the last odometry reading began
         self.span = None  # (keyframe, kf_T_scan, odometry) of the scan the odometry has been followed from since
+        self.span_noise = None  # (last odometry reading of the span, covariance of the span up to it)
+        self._span_next = None  # (odometry reading, covariance) of the span to it, asked but not yet remembered
 
     def remember(self, stamp, kf: int, rel, odom=None) -> None:
         """Remember a tracked scan; ``odom`` its odometry reading. A reading repeated exactly is a frozen
         odometry (wheel odometry that stops updating and later catches up in one step): the anchor stays
         at the scan where that reading first appeared, so the catch-up is applied from there."""
         self.recent = (self.recent + [(float(stamp), kf, rel)])[-2:]
+        if self._span_next is not None and odom is not None and np.array_equal(self._span_next[0], odom):
+            self.span_noise = self._span_next
+        self._span_next = None
         if odom is None:
             self.anchor = None
         elif rel is not None and (self.anchor is None or not np.array_equal(odom, self.anchor[2])):
@@ -107,14 +112,20 @@ class MotionPrior:
         """Start the span of followed odometry at this scan: a new keyframe, or a scan placed against its
         odometry step (a glitch the scans overruled, an implausible or missing reading)."""
         self.span = None if odom is None or rel is None else (kf, np.asarray(rel, float), np.asarray(odom, float))
+        self.span_noise = None if self.span is None else (self.span[2], np.zeros((3, 3)))
+        self._span_next = None
 
     def span_prediction(self, odom, keyframe_poses, config):
         """The odometry's prediction of kf_T_scan over the whole span since :meth:`restart_span` and its
-        covariance under the odometry noise model of that longer increment, or (None, None).
+        covariance, or (None, None).
 
         Each step's gate alone lets a match fall short of the odometry by a little at every scan (a group
         walking ahead of the robot down a corridor holds the scans still): step by step within the gate,
-        over the span far outside the noise the model gives odometry over that distance."""
+        over the span far outside the noise the model gives odometry over that distance. The span's
+        covariance is the one the step gates imply: the odometry noise model applied to every increment
+        between the readings of the span's remembered scans, composed along the span (independent
+        increments, each moved into the frame of the span's end); a single increment from the span's
+        start would count the model's per-increment floor once for a span of many steps."""
         from ..backend import odometry
 
         if self.span is None or odom is None:
@@ -122,7 +133,11 @@ class MotionPrior:
         kf, rel, o = self.span
         step = se2.between(o, odom)
         pred = se2.between(keyframe_poses[-1], se2.compose(se2.compose(keyframe_poses[kf], rel), step))
-        return pred, odometry.covariance(step, config.odometry)
+        last, cov = self.span_noise
+        inc = se2.between(last, odom)
+        cov = se2.transport(se2.inverse(inc), cov) + odometry.covariance(inc, config.odometry)
+        self._span_next = (np.asarray(odom, float), cov)
+        return pred, cov
 
     def odometry_prediction(self, stamp, odom, rel_odom, guesses, keyframe_poses, config):
         """The odometry's prediction of kf_T_scan and its covariance (the motion prior of
