@@ -30,7 +30,9 @@ odometry, right at that moment, says the robot is. The rule here weighs both:
   keyframe (or since the last scan placed against its odometry step), with the noise model of that
   longer increment: matches that each fall a little short of the odometry (a group walking ahead down a
   corridor holds the scans still) pass every step's gate and fail the span's. Such a candidate cannot
-  overrule the odometry: a glitch shows in one step, and this one fits the step.
+  overrule the odometry: a glitch shows in one step, and this one fits the step. Nor can, at the next
+  scan, a candidate that fits the step from the refused one (``refused``: its prediction by this step's
+  odometry): its departure from the odometry is the one refused at the last scan, not this step's error.
 
 Without odometry there is no prior and the best inlier ratio wins, as before.
 """
@@ -130,11 +132,12 @@ def _separate(a: Candidate, b: Candidate, same_place) -> bool:
 
 def choose(candidates, prior=None, prior_covariance=None,
            config: MotionPriorConfig = MotionPriorConfig(), same_place=(0.3, 0.1), span=None,
-           seconded: bool = False) -> Choice:
+           seconded: bool = False, refused=None) -> Choice:
     """Which candidate alignment to take (see the module docstring); ``same_place`` (metres, radians):
     candidates closer than that are one optimum; ``span``: (prediction, covariance) of the odometry over
     the span it has been followed (None: the step's prior alone); ``seconded``: the prior agrees with the
-    constant-velocity prediction of the same interval, so that no candidate overrules it."""
+    constant-velocity prediction of the same interval, so that no candidate overrules it; ``refused``: where
+    the last scan's best match, refused by the span gate alone, puts this scan (None: there was none)."""
     kept = [k for k, c in enumerate(candidates) if c.kept]
     if not kept:
         return Choice(None, "none kept", float("nan"))
@@ -162,6 +165,8 @@ def choose(candidates, prior=None, prior_covariance=None,
         # seconded only where the span so far followed the odometry (its prediction agrees with the step's)
         seconded = innovation_chi2(prior, np.zeros((3, 3)), span[0], span[1] + prior_covariance) <= thr
     strong = b.inlier_ratio >= config.override_inlier_ratio and chi2[best] > thr and not seconded
+    if strong and span is not None and refused is not None:
+        strong = innovation_chi2(b.pose, b.covariance, refused, prior_covariance) > thr
     clear = all(b.inlier_ratio - candidates[k].inlier_ratio > config.ambiguity_margin for k in consistent)
     rivals = [k for k in kept if k != best and k not in consistent and
               candidates[k].inlier_ratio >= b.inlier_ratio - config.ambiguity_margin and

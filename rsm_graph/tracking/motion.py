@@ -23,6 +23,7 @@ class MotionPrior:
         self.span = None  # (keyframe, kf_T_scan, odometry) of the scan the odometry has been followed from since
         self.span_noise = None  # (last odometry reading of the span, covariance of the span up to it)
         self._span_next = None  # (odometry reading, covariance) of the span to it, asked but not yet remembered
+        self.unheeded = None  # (keyframe, kf_T_scan, odometry) of the last scan's best match the span gate refused
 
     def remember(self, stamp, kf: int, rel, odom=None) -> None:
         """Remember a tracked scan; ``odom`` its odometry reading. A reading repeated exactly is a frozen
@@ -110,7 +111,10 @@ class MotionPrior:
 
     def restart_span(self, kf: int, rel, odom) -> None:
         """Start the span of followed odometry at this scan: a new keyframe, or a scan placed against its
-        odometry step (a glitch the scans overruled, an implausible or missing reading)."""
+        odometry step (a glitch the scans overruled, an implausible or missing reading). A frozen reading (see
+        :meth:`remember`) dates from the scan where it began: the span starts there, as the step does."""
+        if odom is not None and self.anchor is not None and np.array_equal(odom, self.anchor[2]):
+            kf, rel = self.anchor[0], self.anchor[1]
         self.span = None if odom is None or rel is None else (kf, np.asarray(rel, float), np.asarray(odom, float))
         self.span_noise = None if self.span is None else (self.span[2], np.zeros((3, 3)))
         self._span_next = None
@@ -138,6 +142,22 @@ class MotionPrior:
         cov = se2.transport(se2.inverse(inc), cov) + odometry.covariance(inc, config.odometry)
         self._span_next = (np.asarray(odom, float), cov)
         return pred, cov
+
+    def heed(self, kf: int, refused, odom) -> None:
+        """Remember the last scan's best match where the span gate alone refused it (it fitted its own
+        step; ``refused`` its kf_T_scan), else forget it (None)."""
+        self.unheeded = None if refused is None or odom is None else (kf, np.asarray(refused, float),
+                                                                      np.asarray(odom, float))
+
+    def unheeded_prediction(self, odom, keyframe_poses):
+        """Where the last scan's refused best match (:meth:`heed`) puts this scan by the odometry step
+        since (kf_T_scan), or None. A candidate that fits it departs from the odometry by what was already
+        refused at the last scan, not by an error of this step's odometry."""
+        if self.unheeded is None or odom is None:
+            return None
+        kf, rel, o = self.unheeded
+        world = se2.compose(se2.compose(keyframe_poses[kf], rel), se2.between(o, odom))
+        return se2.between(keyframe_poses[-1], world)
 
     def odometry_prediction(self, stamp, odom, rel_odom, guesses, keyframe_poses, config):
         """The odometry's prediction of kf_T_scan and its covariance (the motion prior of

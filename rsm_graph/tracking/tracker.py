@@ -16,7 +16,7 @@ from .. import se2
 from ..backend import edge_policy, odometry
 from ..graph import PoseGraph
 from ..stopwatch import Stopwatch, now
-from .decision import Candidate, choose, corroborated
+from .decision import Candidate, choose, corroborated, gate, innovation_chi2
 from .dynamics import OnlinePrior
 from .keyframes import is_keyframe
 from .motion import MotionPrior, fuse
@@ -100,9 +100,11 @@ class Tracker:
                                                                      self.poses, self.cfg)
             span = self.motion.span_prediction(odom, self.poses, self.cfg) if plausible is not False else None
             reasons = []
+            refused = self.motion.unheeded_prediction(odom, self.poses) if span is not None else None
             match, decision = best_match(guesses, lambda guess, **kw: self._match(pts, guess, weights, **kw),
                                          self.cfg, prior, prior_cov, self.stats.prior_choices, plausible, span,
-                                         reasons)
+                                         reasons, refused)
+            self.motion.heed(len(self.keyframes) - 1, self._refused(match, prior, prior_cov, reasons[-1]), odom)
             if decision.action != "drop":
                 # the front end's own estimate of kf_T_scan: the match, with odometry filling in what it
                 # cannot observe (a degenerate corridor match says nothing about motion along the corridor)
@@ -112,6 +114,8 @@ class Tracker:
                 self.motion.last_rel = rel
                 want_kf = is_keyframe(rel, scan.stamp - last.stamp, self.cfg.keyframes)
         self.motion.prev_odom = odom
+        if match is None:
+            self.motion.heed(0, None, None)  # not matched: nothing was refused
         if usable:
             self.persistence.remember(pts, se2.compose(self.poses[-1], rel if rel is not None else guesses[0]))
         placed = rel if rel is not None or decision is None or reasons[-1] != "prior" else prior
@@ -133,6 +137,17 @@ class Tracker:
         if decision is not None:
             self.stats.nonkeyframe_actions[decision.action] += 1
         return None
+
+    def _refused(self, match, prior, prior_cov, reason):
+        """The best match's kf_T_scan where the span gate alone refused it (the motion prior stood, the match
+        fitted its own step), else None."""
+        if reason != "prior" or not self.cfg.motion_prior.span_gate:
+            return None
+        d = _decide(match, self.cfg)
+        if d.action == "drop" or innovation_chi2(match.pose, d.covariance, prior, prior_cov) > \
+                gate(self.cfg.motion_prior.gate_probability):
+            return None
+        return match.pose
 
     def _points(self, scan, odom) -> np.ndarray:
         """The scan's preprocessed points, de-skewed when its sweep has a duration."""
@@ -201,7 +216,7 @@ class Tracker:
 
 
 def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict | None = None,
-               plausible: bool = True, span=None, reasons: list | None = None):
+               plausible: bool = True, span=None, reasons: list | None = None, refused=None):
     """(MatchResult, EdgeDecision) of the match taken among those started from ``guesses`` (best first):
     ``match(guess, initial_search=None)`` matches the scan from one guess, ``config`` is the PipelineConfig
     (matcher, edge policy, motion prior), ``prior`` / ``prior_cov`` the odometry's prediction of kf_T_scan
@@ -209,7 +224,8 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
     ``plausible`` (it contradicts the constant-velocity prediction) counts only where the candidates
     corroborate it (:func:`~rsm_graph.tracking.decision.corroborated`); ``span`` the odometry's
     (prediction, covariance) over the span it has been followed (:meth:`.MotionPrior.span_prediction`);
-    ``reasons`` gets the decision's reason appended. A prior that is ``plausible`` (True: checked against
+    ``reasons`` gets the decision's reason appended; ``refused`` where the last scan's best match, refused by
+    the span gate alone, puts this scan (:meth:`.MotionPrior.unheeded_prediction`). A prior that is ``plausible`` (True: checked against
     the constant-velocity prediction and agreeing) is seconded by that second motion model and cannot be
     overruled.
 
@@ -242,11 +258,11 @@ def best_match(guesses, match, config, prior=None, prior_cov=None, choices: dict
     if prior is not None and plausible is False and not corroborated(_candidates(tried), prior, prior_cov,
                                                                 config.motion_prior):
         prior = prior_cov = None
-    choice = _choose(tried, prior, prior_cov, config, span, plausible is True)
+    choice = _choose(tried, prior, prior_cov, config, span, plausible is True, refused)
     if prior is not None and choice.reason in ("overruled", "prior"):
         m = match(prior, initial_search="never")
         tried.append((m, _decide(m, config)))
-        choice = _choose(tried, prior, prior_cov, config, span, plausible is True)
+        choice = _choose(tried, prior, prior_cov, config, span, plausible is True, refused)
     if choices is not None:
         choices[choice.reason] = choices.get(choice.reason, 0) + 1
     if reasons is not None:
@@ -267,6 +283,6 @@ def _candidates(tried):
     return [Candidate(m.pose, d.covariance if d.action != "drop" else None, float(m.inlier_ratio)) for m, d in tried]
 
 
-def _choose(tried, prior, prior_cov, config, span=None, seconded=False):
+def _choose(tried, prior, prior_cov, config, span=None, seconded=False, refused=None):
     return choose(_candidates(tried), prior, prior_cov, config.motion_prior, config.matcher.auto_max_correction,
-                  span, seconded)
+                  span, seconded, refused)
