@@ -110,3 +110,39 @@ def test_scans_held_still_by_a_group_ahead_fail_the_span_before_the_next_keyfram
     # without the span gate every held match is taken: the chain stays at the start, 0.3 m behind
     assert choose([Candidate(np.zeros(3), TIGHT, 0.95)], np.array([0.05, 0.0, 0.0]), cov,
                   span=(odom, span[1])).index == 0
+
+
+def test_a_span_restarted_at_a_frozen_reading_starts_where_that_reading_began():
+    # the odometry freezes at 0.1 m while the robot drives on; the scans place it at 0.2 and 0.3 m and the
+    # span restarts there (the reading is no prior); the catch-up reading 0.4 m is predicted from 0.1 m,
+    # where the frozen reading began, not 0.3 m further ahead from the scan that restarted the span
+    m = MotionPrior()
+    step = np.array([0.1, 0.0, 0.0])
+    m.remember(0.0, 0, np.zeros(3), np.zeros(3))
+    m.prev_odom = np.zeros(3)
+    m.remember(0.1, 0, step, step)
+    m.prev_odom = step
+    for k in (2, 3):
+        m.remember(0.1 * k, 0, k * step, step)   # frozen: the same reading, the scans place the robot
+        m.prev_odom = step
+        m.restart_span(0, k * step, step)
+    pred, cov = m.span_prediction(4 * step, KF, CFG)
+    assert np.allclose(pred, 4 * step, atol=1e-9)
+
+
+def test_a_match_continuing_one_the_span_gate_refused_cannot_overrule_the_odometry():
+    # the last scan's best match fitted its step but not the span (a group ahead holds the scans still) and
+    # was refused; this scan's match fits that refused one moved by this step's odometry: its departure
+    # from the odometry is the one already refused, no glitch of this step, so it cannot overrule
+    on = MotionPriorConfig(span_gate=True)
+    cov = odometry.covariance(np.array([0.05, 0.0, 0.0]), CFG.odometry)
+    prior = np.array([0.30, 0.0, 0.0])              # the odometry's placement of this scan
+    span = (prior, 4 * cov)
+    held = Candidate(np.array([0.05, 0.0, 0.0]), TIGHT, 0.95)  # held 0.25 m behind: fails step and span
+    assert choose([held], prior, cov, on, span=span).reason == "overruled"  # strong and clear
+    refused = np.array([0.05, 0.0, 0.0])             # the refused match, moved by this step's odometry
+    choice = choose([held], prior, cov, on, span=span, refused=refused)
+    assert choice.index is None and choice.reason == "prior"
+    # an odometry glitch still is overruled: the match agrees neither with the odometry nor the refused one
+    turned = Candidate(np.array([0.30, 0.0, np.radians(40)]), TIGHT, 0.95)
+    assert choose([turned], prior, cov, on, span=(prior, 4 * cov), refused=refused).reason == "overruled"
