@@ -57,8 +57,9 @@ class MotionPriorConfig:
         min=0.0, max=1.0, help="inlier ratio a match contradicting the odometry needs to overrule it"))
     span_gate: bool = field(default=False, metadata=dict(
         help="also gate every candidate against the odometry over the span it has been followed since the "
-             "last keyframe (catches matches creeping short of the odometry; off: on the Freiburg bags the "
-             "odometry departs from its noise model within a span)"))
+             "last keyframe, under the noise model of every increment of the span (catches matches creeping "
+             "short of the odometry; off: where the odometry's errors are heavier-tailed than its model it "
+             "refuses right matches)"))
     seconded: bool = field(default=False, metadata=dict(
         help="odometry agreeing with the constant-velocity prediction is never overruled (off: FR079's "
              "odometry and constant velocity are wrong together where the scans are right)"))
