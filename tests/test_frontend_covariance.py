@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rsm_graph import MatchConfig, match_scans, se2
-from rsm_graph.frontend.covariance import conditioning, inflation_factor, safe_inverse
+from rsm_graph.frontend.covariance import beam_order, conditioning, inflation_factor, safe_inverse
 from rsm_graph.sim.scenes import scene_pair
 
 
@@ -134,3 +134,23 @@ def test_bread_factor_is_the_ratio_of_irls_to_m_estimator_curvature():
     assert kappa > 1.1   # the IRLS Hessian alone would be over-confident by kappa^2 in variance
     # a cost that rejects nearly everything: capped, never negative or infinite
     assert bread_factor(np.full(10, 0.01), np.full(10, -0.5)) == 10.0
+
+
+def test_beam_order_ranks_points_by_bearing_about_the_sensor():
+    pts = np.array([[0.0, 1.0], [1.0, 0.0], [-1.0, 0.1], [1.0, -1.0]])
+    assert beam_order(pts).tolist() == [2, 1, 3, 0]  # bearings 90°, 0°, 174°, -45°
+
+
+def test_calibration_sees_correlated_beam_errors_whatever_the_point_order():
+    # a range error that varies slowly with the bearing (neighbouring beams see the same error): the block
+    # sandwich must inflate the covariance however the points are stored (a voxel grid returns them in
+    # cell order, not in beam order)
+    pair = scene_pair("room", 9, 0.0)
+    bearing = np.arctan2(pair.source[:, 1], pair.source[:, 0])
+    bumpy = pair.source * (1.0 + 0.004 * np.sin(12 * bearing))[:, None]
+    shuffled = bumpy[np.random.default_rng(1).permutation(len(bumpy))]
+    raw = match_scans(bumpy, pair.target, pair.true_pose, MatchConfig(covariance="raw")).covariance[0, 0]
+    in_order = match_scans(bumpy, pair.target, pair.true_pose).covariance[0, 0] / raw
+    mixed = match_scans(shuffled, pair.target, pair.true_pose).covariance[0, 0] / raw
+    assert in_order > 2.0
+    assert mixed == pytest.approx(in_order, rel=0.1)

@@ -68,8 +68,24 @@ def residual_variance(r: np.ndarray, w: np.ndarray, n_params: int = 3) -> float:
     return float(np.sum(w * r * r) / max(sw - n_params, 1.0))
 
 
+def beam_order(source: np.ndarray) -> np.ndarray:
+    """(N,) position of each source point in bearing order about the source frame's origin (the sensor).
+
+    The sandwich's blocks must be runs of neighbouring beams, which see the same surface patch; the
+    source points need not come in beam order (a voxel grid returns them in cell order, where
+    consecutive points lie on different surfaces and a block's residual errors look independent).
+    For a local map of several scans in one keyframe's frame, bearing order groups the points that
+    see one surface patch from about the same direction."""
+    src = np.asarray(source, dtype=float).reshape(-1, 2)
+    order = np.argsort(np.arctan2(src[:, 1], src[:, 0]), kind="stable")
+    rank = np.empty(len(src), dtype=np.int64)
+    rank[order] = np.arange(len(src))
+    return rank
+
+
 def inflation_factor(jac, r, w, point, h_inv, sigma2: float, block: int, floor: float = 1.0) -> float:
-    """Variance-inflation factor of the block sandwich over the raw estimate (≥ ``floor``)."""
+    """Variance-inflation factor of the block sandwich over the raw estimate (≥ ``floor``); ``point``:
+    per residual row, the position of its source point in beam order (:func:`beam_order`)."""
     if sigma2 <= 0:
         return 1.0
     g = jac * (w * r)[:, None]

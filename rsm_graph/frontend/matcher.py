@@ -25,7 +25,7 @@ from .. import se2
 from . import kernels
 from .config import MatchConfig
 from .correspondences import Correspondences, Target, check_points, prepare_target, thin_along_scan
-from .covariance import UNINFORMATIVE, conditioning, covariance, hessian
+from .covariance import UNINFORMATIVE, beam_order, conditioning, covariance, hessian
 from .evaluation import Evaluation
 from .result import MatchResult
 
@@ -230,7 +230,7 @@ def _finish(pose, source, target, gate, cfg, prior, em_state, history, iteration
     d = source - centre
     length = float(np.sqrt((pw @ np.einsum("ij,ij->i", d, d)) / sw))
     h = ev.h if ev.h is not None else hessian(ev.jac, ev.w)
-    cov, sigma2, _ = covariance(ev.jac, ev.r, ev.w, ev.rows.point, length, cfg.covariance,
+    cov, sigma2, _ = covariance(ev.jac, ev.r, ev.w, beam_order(source)[ev.rows.point], length, cfg.covariance,
                                 cfg.covariance_block, cfg.min_sigma, h=h, dpsi_w=_dpsi_rows(ev, cfg, prior))
     cond, degenerate, weak = conditioning(h, length, cfg.degeneracy_condition)
     if not (np.isfinite(pose).all() and np.isfinite(cov).all()):
