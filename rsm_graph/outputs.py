@@ -63,18 +63,25 @@ def write_all(result, out_dir, notes: list | None = None, inputs=()) -> Path:
 
 def run_grid(result):
     """The run's occupancy grid (from the keyframes) and the note of its plan (empty if as configured)."""
+    return keyframe_grid(result.keyframe_poses, list(result.keyframe_scans), result.keyframe_labels, result.config)
+
+
+def keyframe_grid(poses, scans, labels, config):
+    """(occupancy grid, note of its plan) of keyframe scans at laser ``poses``: static returns only, where
+    ``labels`` (per scan a dynamic-beam mask or None; None for all) mark moving bodies, and the change rule
+    of ``config`` (a PipelineConfig) when its static map is on. One run's keyframes, or several sessions'
+    in a common frame, in the order they were recorded (the change rule reads the scans as a sequence)."""
     from .io.clearing import grid_options
     from .io.occupancy import build_grid, plan_grid
 
     # keyframe poses are laser poses: the grid must not apply the laser offset again
-    scans = list(result.keyframe_scans)
     masks = None
-    if result.keyframe_labels is not None:
+    if labels is not None:
         # dynamic returns mark nothing occupied (their rays still clear what they cross)
-        masks = [~d for d in result.keyframe_labels]
-    plan = plan_grid(result.keyframe_poses, scans, resolution=result.config.output.map_resolution, frame="laser")
-    clearing = grid_options(result.config, plan.resolution) if result.config.dynamics.static_map else {}
-    grid = build_grid(result.keyframe_poses, scans, resolution=plan.resolution, frame="laser",
+        masks = [None if d is None else ~d for d in labels]
+    plan = plan_grid(poses, scans, resolution=config.output.map_resolution, frame="laser")
+    clearing = grid_options(config, plan.resolution) if config.dynamics.static_map else {}
+    grid = build_grid(poses, scans, resolution=plan.resolution, frame="laser",
                       max_range=plan.max_range, hit_masks=masks, **clearing)
     return grid, plan.note
 

@@ -326,6 +326,18 @@ def many_report(many: ManyResult) -> dict:
                 "final_error": None if many.optimizer_error is None else many.optimizer_error[1]}}
 
 
+def joint_map(linked):
+    """(occupancy grid, note of its plan) of linked sessions' keyframes in the common frame, made as one
+    run's map is (:func:`.outputs.keyframe_grid`): each session's moving-body labels, the change rule of
+    the first session's config over the scans in session order (sessions are numbered by first stamp)."""
+    from .outputs import keyframe_grid
+
+    poses = np.vstack([s.result.keyframe_poses for s in linked])
+    scans = [sc for s in linked for sc in s.result.keyframe_scans]
+    labels = [lab for s in linked for lab in (s.result.keyframe_labels or [None] * len(s.result.keyframe_scans))]
+    return keyframe_grid(poses, scans, labels, linked[0].result.config)
+
+
 def write_many(many: ManyResult, out_dir, notes: list | None = None, inputs=()) -> Path:
     """The output folder of a many-session run, atomically: ``session_K/`` (a complete run folder per
     session, its poses in the common frame when linked), and the map.pgm/.yaml, trajectory.png and
@@ -333,7 +345,6 @@ def write_many(many: ManyResult, out_dir, notes: list | None = None, inputs=()) 
     from .atomic import atomic_directory, write_json
     from .io.g2o import write_g2o
     from .io.mapfile import write_map
-    from .io.occupancy import build_grid, plan_grid
     from .io.plot import plot_trajectory_png
     from .outputs import write_all
 
@@ -342,13 +353,9 @@ def write_many(many: ManyResult, out_dir, notes: list | None = None, inputs=()) 
     with atomic_directory(out_dir, command="run", inputs=inputs) as tmp:
         for s in many.sessions:
             write_all(s.result, tmp / f"session_{s.index}", notes=notes, inputs=inputs)
-        poses = np.vstack([s.result.keyframe_poses for s in linked])
-        scans = [sc for s in linked for sc in s.result.keyframe_scans]
-        cfg = linked[0].result.config.output
-        plan = plan_grid(poses, scans, resolution=cfg.map_resolution, frame="laser")
-        grid = build_grid(poses, scans, resolution=plan.resolution, frame="laser", max_range=plan.max_range)
-        if plan.note and notes is not None:
-            notes.append(plan.note)
+        grid, note = joint_map(linked)
+        if note and notes is not None:
+            notes.append(note)
         write_map(grid, tmp / "map.pgm", tmp / "map.yaml")
         plot_trajectory_png(tmp / "trajectory.png", grid=grid,
                             trajectories={f"session {s.index}": s.result.poses for s in linked},

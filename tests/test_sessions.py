@@ -170,3 +170,23 @@ def test_cross_session_loops_measure_the_true_relative_pose_and_the_gate_rejects
     wrong, _ = _keyframes(b, 100, np.array([1.2, 0.0, 0.0]))
     found, counts = cross_loops(old, wrong, [(0, 0)], cfg)
     assert counts["rejected"].get("gate", 0) >= 3 and len(found) < right, (counts, right)
+
+
+def test_the_joint_map_of_linked_sessions_is_made_as_one_runs_map(tmp_path):
+    # moving bodies labelled per session and the change rule: one linked session's joint map is its own
+    from rsm_graph.io.occupancy import build_grid
+    from rsm_graph.outputs import run_grid
+    from rsm_graph.pipeline import run_pipeline
+    from rsm_graph.sessions import Session, joint_map
+    from rsm_graph.sim.simulate import SimConfig, generate, write_log
+    from rsm_graph.sim.world import load_world
+
+    log = write_log(generate(load_world("warehouse"), SimConfig(duration=6.0), 4), tmp_path, "w")["log"]
+    res = run_pipeline(log, PipelineConfig(), progress=False)
+    assert res.keyframe_labels is not None and any(lab.any() for lab in res.keyframe_labels)
+    own, _ = run_grid(res)
+    joint, _ = joint_map([Session(1, (str(log),), res, True, None, None)])
+    assert joint.origin == own.origin and np.array_equal(joint.log_odds, own.log_odds)
+    # not vacuous: every return and no change rule would give another map here
+    plain = build_grid(res.keyframe_poses, list(res.keyframe_scans), resolution=own.resolution, frame="laser")
+    assert plain.shape != own.shape or not np.array_equal(plain.log_odds, own.log_odds)
