@@ -11,7 +11,10 @@ with the run's robust kernel (its weights at the optimum scale every edge), and 
 and heading (1 dof) alone, which say which part is off. A third row, the "local-map model", is the
 marginal of a graph in which each match and loop constrains the local maps it was matched between
 (:func:`local_map_covariances`), and per edge kind the NEES of the edges themselves against the truth
-(:func:`edge_consistency`) says which edges are over- or under-confident.
+(:func:`edge_consistency`) says which edges are over- or under-confident. A keyframe's error relative to
+the first is mostly one realisation of the run's drift, shared by its neighbours, so each run's median is
+nearly a single draw; the NEES of relative poses over a few spans of keyframes under the joint covariance
+(:func:`relative_nees`, many nearly independent samples) shows the covariances' scale at each range.
 
     .venv/bin/python benchmarks/uncertainty.py                     # demo + seeds 2, 3 (the whole route)
     .venv/bin/python benchmarks/uncertainty.py --seeds 2 --duration 60
@@ -32,6 +35,7 @@ from common import REPO, median, write_json  # noqa: E402
 sys.path.insert(0, str(REPO))
 
 BAR = (1.5, 6.0)  # [0.5, 2] x 3 dof
+SPANS = (1, 10, 50)  # keyframe spans of the relative-pose NEES (about 0.3 m, 3 m, 15 m of travel)
 
 
 def nees_parts(est, truth, cov) -> dict:
@@ -78,6 +82,44 @@ def local_map_covariances(graph, est, submap: int, loop_submap: int) -> np.ndarr
     for k in range(1, n):
         cov[k] = p[3 * k - 3:3 * k, 3 * k - 3:3 * k]
     return cov
+
+
+def joint_covariance(graph, est) -> np.ndarray:
+    """(3N, 3N) joint body-frame covariance of all keyframes, the inverse of the Gaussian graph's
+    information at ``est`` (dense; gauge: the first keyframe, whose rows and columns are zero)."""
+    from rsm_graph import se2
+
+    n = len(est)
+    h = np.zeros((3 * n, 3 * n))
+    for e in graph.edges:
+        a = np.zeros((3, 3 * n))
+        a[:, 3 * e.i:3 * e.i + 3] = -se2.adjoint(se2.between(est[e.j], est[e.i]))
+        a[:, 3 * e.j:3 * e.j + 3] = np.eye(3)
+        h += a.T @ e.information @ a
+    p = np.zeros((3 * n, 3 * n))
+    p[3:, 3:] = np.linalg.inv(h[3:, 3:])
+    return p
+
+
+def relative_nees(est, truth, joint, span: int) -> np.ndarray:
+    """NEES of the relative poses T_k⁻¹T_{k+span} against the truth under the joint covariance.
+
+    A keyframe's error relative to the first one is mostly the run's one realisation of drift and
+    loop-closure error, shared by neighbouring keyframes, so the median over a run's keyframes is nearly a
+    single draw; relative poses over a short span are many nearly independent samples and test the
+    covariances' local shape and scale."""
+    from rsm_graph import se2
+
+    out = []
+    for a in range(0, len(est) - span):
+        b = a + span
+        e = se2.log(se2.between(se2.between(est[a], est[b]), se2.between(truth[a], truth[b])))
+        j = se2.adjoint(se2.between(est[b], est[a]))
+        paa, pbb = joint[3 * a:3 * a + 3, 3 * a:3 * a + 3], joint[3 * b:3 * b + 3, 3 * b:3 * b + 3]
+        pab = joint[3 * a:3 * a + 3, 3 * b:3 * b + 3]
+        c = pbb + j @ paa @ j.T - j @ pab - pab.T @ j.T
+        out.append(float(e @ np.linalg.solve(c, e)))
+    return np.array(out)
 
 
 def edge_consistency(graph, est, truth, submap: int, loop_submap: int) -> dict:
@@ -138,6 +180,7 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
                                                                    kernel_constant=b.kernel_constant),
             "local-map model": local_map_covariances(res.graph, est, config.submap.keyframes,
                                                      config.loop_closure.submap_keyframes)}
+    joint = joint_covariance(res.graph, est)
     q = res.report.quality
     out = {"log": str(log), "keyframes": len(est), "loop_closures": res.report.loop_closures.kept,
            "standardized_residual_median": {"loop": q.loop_summary.standardized_median_chi2,
@@ -156,6 +199,10 @@ def one_case(name: str, log: Path, gt_path: Path, config) -> dict:
     print(f"{name:10s} keyframes {len(est):4d}, loops {out['loop_closures']:3d}, keyframe ATE "
           f"{out['ate_keyframes_m']:.3f} m; without ground truth: standardised residual χ² median loops "
           f"{q.loop_summary.standardized_median_chi2}, matches {q.match_summary.standardized_median_chi2} (χ²(3): 2.37)")
+    out["relative_nees_median"] = {str(span): float(np.median(relative_nees(est, aligned, joint, span)))
+                                   for span in SPANS}
+    print("  relative poses over k keyframes, NEES median under the joint covariance: "
+          + ", ".join(f"k={k} {v:.2f}" for k, v in out["relative_nees_median"].items()))
     for kind, m in out["edges"].items():
         print(f"  {kind:9s} edges {m['edges']:4d}: NEES of the edge against the truth median {m['nees_median']:6.2f} "
               f"(heading {m['heading_nees_median']:.2f})"
