@@ -118,7 +118,7 @@ class MatchConfig:
         help="raw = sigma^2 (J^T W J)^-1; calibrated = M-estimator sandwich (bread from psi', meat over blocks of "
              "consecutive beams), robust to correlated beams"))
     covariance_block: int = field(default=8, metadata=dict(
-        min=1, help="consecutive source points per block in the calibrated (cluster-robust) covariance"))
+        min=1, help="source points per block, consecutive in bearing order, in the calibrated (cluster-robust) covariance"))
     persistence: PersistenceConfig = field(default_factory=PersistenceConfig, metadata=dict(
         help="temporal persistence filter (dynamic-point detection over the last scans)"))
 
