@@ -267,6 +267,7 @@ def sessions_table(entry: dict) -> str:
 def uncertainty_table(entry: dict) -> str:
     r = entry["results"]
     methods = list(r["summary"])
+    relative = all("relative_nees_median" in c for c in r["cases"].values())
     rows = []
     for name, c in r["cases"].items():
         m = [c["methods"][k] for k in methods]
@@ -275,15 +276,18 @@ def uncertainty_table(entry: dict) -> str:
                      f"{m[0]['heading_nees_median']:.2f})", f"{100 * m[0]['share_over_chi2_95']:.1f} %",
                      _f(m[1]["nees_median"], 2),
                      f"{_f(c['standardized_residual_median']['loop'], 2)} / "
-                     f"{_f(c['standardized_residual_median']['match'], 2)}"])
+                     f"{_f(c['standardized_residual_median']['match'], 2)}"]
+                    + ([" / ".join(f"{v:.2f}" for v in c["relative_nees_median"].values())] if relative else []))
     lo, hi = r["bar"]
+    spans = list(next(iter(r["cases"].values())).get("relative_nees_median", {}))
     inside = sum(lo <= c["methods"][methods[0]]["nees_median"] <= hi for c in r["cases"].values())
     return (f"Keyframe NEES against the simulator's ground truth (χ²(3) if the covariances are honest: median "
             f"2.37, 5 % above 7.81); bar: a median within [{lo:g}, {hi:g}], met by {inside} of {len(r['cases'])} "
             f"logs. Baseline in the same run: {methods[1]}. The last column needs no ground truth.\n\n"
             + _table(["log", "keyframes", "kept loops", "keyframe ATE (m)", "NEES median (position, heading)",
                       "NEES > χ²95", f"NEES median, {methods[1]}", "standardised residual χ² median, loops / "
-                      "matches"], rows))
+                      "matches"] + ([f"relative-pose NEES median over {' / '.join(spans)} keyframes"]
+                                    if relative else []), rows))
 
 
 def frontend_table(entry: dict) -> str:
