@@ -82,6 +82,7 @@ backend:
   graduated: true
   max_iterations: 100
   relative_error_tol: 1.0e-06
+  absolute_error_tol: 0.01
   fallback_to_initial: true
 output:
   map_resolution: 0.05

@@ -202,3 +202,11 @@ def test_initial_values_replace_the_node_poses_as_the_starting_point():
     assert warm.initial_error < cold.initial_error
     for k, p in nodes_before.items():  # the graph's own initial estimate is untouched
         np.testing.assert_array_equal(g.nodes[k], p)
+
+
+def test_absolute_error_tolerance_stops_once_an_iteration_gains_less_than_it():
+    g, _ = _loop_graph(outlier=True)
+    once = optimize(g, BackendConfig(absolute_error_tol=1e9))  # every decrease is below it: one iteration
+    full = optimize(g, BackendConfig(absolute_error_tol=1e-12))  # then only the relative tolerance stops
+    assert once.iterations == 1 < full.iterations
+    assert full.final_error <= once.final_error

@@ -45,6 +45,11 @@ class BackendConfig:
     max_iterations: int = field(default=100, metadata=dict(min=1, help="optimiser iteration limit"))
     relative_error_tol: float = field(default=1e-6, metadata=dict(
         positive=True, help="stop when the relative cost decrease is below this"))
+    absolute_error_tol: float = field(default=0.01, metadata=dict(
+        positive=True, help="... or when an iteration lowers the cost (the graph's negative log-likelihood, "
+                            "nats) by less than this: a likelihood ratio of 1.01 is no evidence either way. A "
+                            "relative tolerance alone lets the slow crawl of redescending kernels near their "
+                            "optimum run longer the more loop closures a graph has"))
     fallback_to_initial: bool = field(default=True, metadata=dict(
         help="if GTSAM finds the system indeterminant, keep the front-end estimate (recorded in report.json) "
              "instead of failing"))
@@ -123,6 +128,7 @@ def _lm(fg, values, config: BackendConfig):
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(config.max_iterations)
     params.setRelativeErrorTol(config.relative_error_tol)
+    params.setAbsoluteErrorTol(config.absolute_error_tol)
     opt = gtsam.LevenbergMarquardtOptimizer(fg, values, params)
     return opt.optimize(), opt.iterations()
 
