@@ -64,16 +64,22 @@ def test_a_broken_chain_is_not_judged():
     assert chain_covariance(broken, np.asarray(ids), dead) is None
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_true_groups_admitted_aliasing_groups_not(seed):
+def _laps_with_aliasing(seed):
+    """(graph with 20 aliasing loop closures in groups of 5, loop-closure indices, dead reckoning (ids,
+    poses), group labels, which loop closures are wrong) on three laps of a square."""
     graph, _ = square_laps(laps=3, side=10, seed=seed)
     c = inject(graph, parse_specs("aliasing:20", group_size=5, window=20, spacing=2), seed=seed)
     lc = np.nonzero(~c.graph.odometry_mask())[0]
     ids, dead = spanning_tree_poses(c.graph)
     cfg = VerifyConfig()
     labels = loop_closure_groups(c.graph, lc, cfg.group_radius, (ids, dead), cfg.group_gate)
-    admitted = admitted_groups(c.graph, ids, dead, lc, labels)
-    wrong = c.is_outlier[lc]
+    return c.graph, lc, (ids, dead), labels, c.is_outlier[lc]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_true_groups_admitted_aliasing_groups_not(seed):
+    graph, lc, (ids, dead), labels, wrong = _laps_with_aliasing(seed)
+    admitted = admitted_groups(graph, ids, dead, lc, labels)
     assert admitted[~wrong].all()
     assert not admitted[wrong].any()
 
@@ -96,18 +102,12 @@ def test_groups_without_an_accepted_member_are_judged_after_the_others(seed):
     ``among`` (e.g. cut off by a χ² stage) are admitted in the second tier, the aliasing groups in neither."""
     from rsm_graph.study.evidence import admitted_tiers
 
-    graph, _ = square_laps(laps=3, side=10, seed=seed)
-    c = inject(graph, parse_specs("aliasing:20", group_size=5, window=20, spacing=2), seed=seed)
-    lc = np.nonzero(~c.graph.odometry_mask())[0]
-    ids, dead = spanning_tree_poses(c.graph)
-    cfg = VerifyConfig()
-    labels = loop_closure_groups(c.graph, lc, cfg.group_radius, (ids, dead), cfg.group_gate)
-    wrong = c.is_outlier[lc]
+    graph, lc, (ids, dead), labels, wrong = _laps_with_aliasing(seed)
     true_groups = np.unique(labels[~wrong])
     left_out = np.isin(labels, true_groups[::3])       # a third of the true groups has no member in `among`
     among = ~left_out
-    first, second = admitted_tiers(c.graph, ids, dead, lc, labels, among=among, later=True)
-    np.testing.assert_array_equal(first, admitted_groups(c.graph, ids, dead, lc, labels, among=among))
+    first, second = admitted_tiers(graph, ids, dead, lc, labels, among=among, later=True)
+    np.testing.assert_array_equal(first, admitted_groups(graph, ids, dead, lc, labels, among=among))
     assert left_out.any() and second[left_out].all() and not second[~left_out].any()
     assert first[~wrong & ~left_out].all()
     assert not (first | second)[wrong].any()
