@@ -95,9 +95,12 @@ class ReducedGraph:
         return out
 
 
-# A folded chain is cut where its accumulated heading variance reaches this (σθ = 0.05 rad): the first-order
-# covariance of a composed chain is off by O(σθ²), and on chains this short the folded solution is within centimetres of the full one.
-MAX_HEADING_VARIANCE = 0.05 ** 2
+# A folded chain can be cut where its accumulated heading variance reaches ``max_heading_variance`` (the
+# first-order covariance of a composed chain is off by O(σθ²)). By default it is not cut: the folded graph
+# only decides which loop closures to keep (and the scale of gnc-tls-auto's threshold); the verified
+# method's answer is then polished on the full graph, and cuts every few poses (graphs whose every
+# odometry step is uncertain in heading, e.g. M3500) would leave nothing folded.
+MAX_HEADING_VARIANCE = float("inf")
 
 
 def reduce_graph(graph, dead_reckoning, max_heading_variance: float = MAX_HEADING_VARIANCE) -> ReducedGraph:
