@@ -64,37 +64,27 @@ def local_map_covariances(graph, est, submap: int, loop_submap: int) -> np.ndarr
     source local map against its target local map: linearised, the edge's error depends on the mean
     perturbation of each map's keyframes (moved into the end keyframe's frame), not on its two end
     keyframes alone. Dense, gauge: the first keyframe."""
+    p = joint_covariance(graph, est, lambda e: _map_keys(e, submap, loop_submap))
+    return np.array([p[3 * k:3 * k + 3, 3 * k:3 * k + 3] for k in range(len(est))])
+
+
+def joint_covariance(graph, est, map_keys=None) -> np.ndarray:
+    """(3N, 3N) joint body-frame covariance of all keyframes, the inverse of the Gaussian graph's
+    information at ``est`` (dense; gauge: the first keyframe, whose rows and columns are zero).
+    ``map_keys(edge)``: the (target, source) keyframes whose mean perturbation the edge's error depends
+    on (default its two ends, the graph itself; :func:`local_map_covariances` passes local maps)."""
     from rsm_graph import se2
 
     n = len(est)
     h = np.zeros((3 * n, 3 * n))
     for e in graph.edges:
-        tk, sk = _map_keys(e, submap, loop_submap)
+        tk, sk = ([e.i], [e.j]) if map_keys is None else map_keys(e)
         a = np.zeros((3, 3 * n))
         ad = se2.adjoint(se2.between(est[e.j], est[e.i]))
         for t in tk:
             a[:, 3 * t:3 * t + 3] -= ad @ se2.adjoint(se2.between(est[e.i], est[t])) / len(tk)
         for s_ in sk:
             a[:, 3 * s_:3 * s_ + 3] += se2.adjoint(se2.between(est[e.j], est[s_])) / len(sk)
-        h += a.T @ e.information @ a
-    p = np.linalg.inv(h[3:, 3:])
-    cov = np.zeros((n, 3, 3))
-    for k in range(1, n):
-        cov[k] = p[3 * k - 3:3 * k, 3 * k - 3:3 * k]
-    return cov
-
-
-def joint_covariance(graph, est) -> np.ndarray:
-    """(3N, 3N) joint body-frame covariance of all keyframes, the inverse of the Gaussian graph's
-    information at ``est`` (dense; gauge: the first keyframe, whose rows and columns are zero)."""
-    from rsm_graph import se2
-
-    n = len(est)
-    h = np.zeros((3 * n, 3 * n))
-    for e in graph.edges:
-        a = np.zeros((3, 3 * n))
-        a[:, 3 * e.i:3 * e.i + 3] = -se2.adjoint(se2.between(est[e.j], est[e.i]))
-        a[:, 3 * e.j:3 * e.j + 3] = np.eye(3)
         h += a.T @ e.information @ a
     p = np.zeros((3 * n, 3 * n))
     p[3:, 3:] = np.linalg.inv(h[3:, 3:])

@@ -179,14 +179,16 @@ def _polish(folded, graph, ids, poses, lc_index, accepted, robust: bool, kernel:
     """The chosen candidate's own cost on the full graph, from the expanded solution: folding is exact
     only to first order, and this removes its centimetres. Least squares on odometry + the accepted loop
     closures for the gated candidates; the robust kernel on the loop closures in ``inside`` (default all;
-    the evidence step leaves out the groups it vetoed) for the robust one, its trusted set re-read at the result. The evidence step
-    changes the candidate's set, never its cost. Warm-started, it takes a few iterations."""
+    the evidence step leaves out the groups it vetoed) for the robust one, its trusted set re-read at
+    the result. The evidence step changes the candidate's set, never its cost. Warm-started, it takes a
+    few iterations."""
     from .solve import FactorBank, to_values, values_to_array, whitened_residual2
 
     bank = FactorBank(graph)
-    inside = np.ones(len(lc_index), dtype=bool) if inside is None else inside
     if not robust:
         inside = accepted
+    elif inside is None:
+        inside = np.ones(len(lc_index), dtype=bool)
     subset = np.sort(np.concatenate([np.nonzero(bank.odometry)[0], lc_index[inside]]))
     fg, _ = bank.factor_graph(ids[0], folded.R.dead[0], kernel if robust else "none", subset=subset)
     res, it = _lm(fg, to_values(ids, poses))
